@@ -319,3 +319,126 @@ def test_context_cache_gives_the_nodes_the_same_terrain_and_curves(ctx, tmp_path
     log = Log()
     ctx2 = load_context(other, log)
     assert ctx2.scenario.name == 'example2' and 'another scenario' in log.warnings[0]
+
+
+# ------------------------------------------------------------------------------- start-up
+def test_silent_coordinator_before_the_first_step_is_not_a_loss(ctx, nodes, ros_executor):
+    """A coordinator that is still building its plan (silent) before the run starts is the
+    world's start-up timeout to judge, not a lost link: the vehicle stays out of its
+    failsafe and becomes ready; once the run has started the same silence is a loss."""
+    import time
+    from wisar_msgs_py.mission import Command
+    from wisar_msgs_py.types import Trajectory
+    timeout_s = 0.3
+    uav = nodes.vehicle(ctx, 'uav_1', heartbeat_timeout_s=timeout_s)
+    peer = FakePeer(nodes.plain('fake_peers'), ['uav_1'])
+    _spin(ros_executor, lambda: uav.watch.seen('coordinator'), 30, 'a coordinator heartbeat')
+    peer.beating = False  # the coordinator goes quiet (a long team plan) before any step
+    _spin(ros_executor, lambda: uav.ready, 30, 'the UAV to be ready')
+    quiet_until = time.monotonic() + 5 * timeout_s
+    _spin(ros_executor, lambda: time.monotonic() > quiet_until or uav.coordinator_lost, 30,
+          'five timeouts of silence')
+    assert not uav.coordinator_lost and uav.state == 'ready'
+    # the run starts: batch -1 and the observation of step 0
+    t0 = ctx.t_start_s
+    plan = Trajectory([t0, t0 + 100.0], [[0.0, 0.0], [10000.0, 0.0]])
+    peer.send_commands(-1, t0, t0, [Command('uav_1', 0, 'plan', plan=plan)])
+    peer.send_observation('uav_1', 0, t0)
+    _spin(ros_executor, lambda: any(r['k'] == 0 for r in peer.reports), 30, 'the report of 0')
+    _spin(ros_executor, lambda: uav.coordinator_lost, 30, 'the UAV to notice the silence')
+    assert uav.state == 'failsafe'
+
+
+def test_heartbeat_goes_on_while_a_node_is_being_constructed(ros_context, ros_executor,
+                                                             nodes):
+    """A node that takes long to construct (context, team plan) beats all along: its
+    heartbeat thread does not wait for the executor's first tick."""
+    import threading
+    import time
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from wisar_msgs_py import node_common as NC
+    from wisar_msgs_py import topics as T
+    release = threading.Event()
+    began = {}
+
+    class SlowNode(NC.TeamNode):
+        def __init__(self, **kw):
+            super().__init__('coordinator', **kw)
+            began['t'] = time.monotonic()
+            release.wait(30)  # construction goes on until the test has seen what it needs
+
+    late_beats = []
+
+    def on_beat(msg):
+        t = began.get('t')
+        if t is not None and time.monotonic() - t > NC.STALL_S + 0.5:
+            late_beats.append(msg)
+
+    watcher = nodes.plain('beat_watcher')
+    watcher.create_subscription(DiagnosticStatus, T.COORDINATOR_HEARTBEAT, on_beat,
+                                T.QOS_HEARTBEAT.profile())
+    made = {}
+    th = threading.Thread(target=lambda: made.setdefault('node', SlowNode(context=ros_context)))
+    th.start()
+    try:
+        _spin(ros_executor, lambda: late_beats, 15,
+              f'a heartbeat more than {NC.STALL_S + 0.5:g} s into the construction')
+    finally:
+        release.set()
+        th.join(30)
+    node = made['node']
+    try:
+        assert late_beats[-1].message == 'starting'
+    finally:
+        node.destroy_node()
+
+
+# ------------------------------------------------------------------------------- the lockstep loop
+class _Sink:
+    """Stands in for a publisher: hands each message to ``fn``."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def publish(self, msg):
+        self.fn(msg)
+
+    def get_subscription_count(self):
+        return 1
+
+
+def _stack_depth() -> int:
+    import sys
+    f, n = sys._getframe(1), 0
+    while f is not None:
+        f, n = f.f_back, n + 1
+    return n
+
+
+def test_world_loop_stays_flat_when_every_answer_is_in_before_its_step(ctx, nodes):
+    """The coordinator's batch of each step arrives while the world is still publishing
+    that step (the worst case of a fast team): the world runs all of example1's steps
+    with a flat stack, iteratively, without ROS timing in the way."""
+    from wisar_msgs_py import conversions as C
+    world = nodes.world(ctx, seed=SEED)
+
+    def answer(_observations):
+        k = world.k
+        t = ctx.time_of(k)
+        enc = C.encode_commands(k, t, t + ctx.dt_s, [], done=k >= ctx.n_steps,
+                                positions=dict(world.pos_now))
+        world._on_commands(enc.to_string())
+
+    world.obs_pub = _Sink(answer)
+    depths = []
+    begin = world._begin_step
+
+    def begin_step(k):
+        depths.append(_stack_depth())
+        begin(k)
+
+    world._begin_step = begin_step
+    world._start()
+    assert world.finished.done()
+    assert world.k == ctx.n_steps and len(depths) == ctx.n_steps + 1 > 2000
+    assert len(set(depths[1:])) == 1, (min(depths), max(depths))

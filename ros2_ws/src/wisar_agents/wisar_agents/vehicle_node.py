@@ -14,7 +14,8 @@ Then ``behaviour.step(observation, commands)`` gives the report, which goes out 
 ``pose`` (PoseStamped) and, when its plan changed, its remaining ``path`` (Path).
 
 Lost link: when the coordinator's heartbeat has been silent for ``heartbeat_timeout_s``
-(steady time) the vehicle stops waiting for commands and flies a failsafe plan: it holds
+(steady time) once the run has started (the vehicle's first observation; before it, a
+silent coordinator is the world's start-up timeout to judge) the vehicle stops waiting for commands and flies a failsafe plan: it holds
 where it is for ``failsafe_hold_s`` (simulated seconds), then continues its last plan from
 where it left it (:func:`wisar_msgs_py.liveness.hold_then_continue`), handed to the
 behaviour as an ordinary ``plan`` command.  It stays autonomous for the rest of the run.
@@ -92,7 +93,6 @@ class VehicleNode(TeamNode):
     # ------------------------------------------------------------------ liveness
     def _on_coordinator_heartbeat(self, name, info):
         self.watch.beat(name)
-        self.watch.arm()
 
     def _links_ready(self) -> bool:
         return (all(s.get_publisher_count() >= 1 for s in self.subs)
@@ -100,9 +100,9 @@ class VehicleNode(TeamNode):
                 and self.sight_pub.get_subscription_count() >= 1)
 
     def on_tick(self):
-        if self.state == 'starting':
+        if not self.ready:
             self.ready = self._links_ready()
-            if self.ready:
+            if self.ready and self.state == 'starting':
                 self.state = 'ready'
         if not self.coordinator_lost and self.watch.expired():
             self.coordinator_lost = True
@@ -122,6 +122,9 @@ class VehicleNode(TeamNode):
             return
         if b.k < self.k or self.name not in b.obs:
             return
+        # The run has started: from now on a silent coordinator is a lost one (before the
+        # first step its silence is the world's start-up timeout to judge).
+        self.watch.arm()
         self.obs[b.k] = b
         self._try_step()
 

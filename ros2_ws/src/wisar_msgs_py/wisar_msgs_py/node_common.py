@@ -9,8 +9,10 @@ algorithm; those live in the core and are reused as they are).  It
   it is ready) from a thread of its own on the steady clock, so that a long computation
   (a re-plan) does not silence it; the thread beats only while the node's executor is alive:
   its steady timer (which also runs :meth:`on_tick`) has fired within
-  :data:`STALL_S`, or the node is inside a :meth:`busy` section.  A stopped (SIGSTOP) or
-  killed process, or a stuck executor, stops beating;
+  :data:`STALL_S`, or the node is inside a :meth:`busy` section.  Construction counts as
+  busy until the executor's first tick: a node that builds its context and its team plan
+  for seconds before it spins is alive, not stalled.  A stopped (SIGSTOP) or killed
+  process, or a stuck executor, stops beating;
 * drops malformed messages with :meth:`warn_throttled` (one line per reason every few
   seconds, with the count of the ones suppressed), never a crash;
 * offers ``finished`` (a Future the node completes when its work is over) and
@@ -66,7 +68,8 @@ class TeamNode(Node):
         self.k_now: int | None = None
         self._warned: dict[str, list] = {}
         self._hb_pub = self.pub(DiagnosticStatus, heartbeat_topic(self.hb_name), QOS_HEARTBEAT)
-        self._busy = 0
+        self._busy = 1  # construction: released by the first tick (see _tick)
+        self._constructing = True
         self._last_tick = time.monotonic()
         self._tick_timer = self.create_timer(self.settings.heartbeat_period_s, self._tick,
                                              clock=self.steady)
@@ -80,6 +83,10 @@ class TeamNode(Node):
         now = time.monotonic()
         gap = now - self._last_tick
         self._last_tick = now
+        if self._constructing:  # the executor runs: construction is over
+            self._constructing = False
+            self._busy -= 1
+            gap = 0.0
         if gap > 3.0 * self.settings.heartbeat_period_s:
             self.on_stall(gap)
         self.on_tick()

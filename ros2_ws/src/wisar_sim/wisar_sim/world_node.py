@@ -69,6 +69,7 @@ class WorldNode(TeamNode):
         self.search_done = False
         self.coordinator_lost = False
         self.ready_peers: set[str] = set()
+        self._advancing = False  # inside the lockstep loop of _check_step
         self.stats = {'steps': 0, 'observe_s': 0.0, 'publish_s': 0.0, 'wall_start': None,
                       'wall_end': None, 'cpu0': None}
 
@@ -258,8 +259,22 @@ class WorldNode(TeamNode):
         return self.batch_k >= self.k
 
     def _check_step(self):
-        if self.settings.lockstep and self._step_answered() and not self.finished.done():
-            self._advance()
+        """In lockstep, advance while the step in progress is answered.
+
+        Iterative: a step whose answers are all in when it begins (every vehicle lost, the
+        coordinator's batch already here) is advanced by this loop, not from inside
+        :meth:`_begin_step`, so the stack stays flat however many steps complete at once.
+        A call from within the loop (``_begin_step`` checks its own step) only returns: the
+        loop looks again."""
+        if self._advancing or not self.settings.lockstep:
+            return
+        self._advancing = True
+        try:
+            with self.busy():  # many steps in one callback: the heartbeat goes on
+                while self._step_answered() and not self.finished.done():
+                    self._advance()
+        finally:
+            self._advancing = False
 
     def _advance(self):
         """Step ``k`` is answered (or, when paced, due): move the vehicles, go on."""
