@@ -353,7 +353,8 @@ def test_rejected_targets_are_ignored_and_the_true_one_ends_the_search():
     cmds, ev = co.step(20, ctx.time_of(20), [
         _report(ctx, 'ugv_1', 20, (500.0, 0.0), identification=Identification((501.0, 0.0), True))])
     assert co.done and co.found['how'] == 'ugv_only' and co.found['uav'] is None
-    assert [e.type for e in ev] == ['identified', 'found']
+    assert [e.type for e in ev] == ['identified', 'found', 'search_end']
+    assert ev[-1].fields == {'reason': 'found', 'found': True}
     assert {c.kind for c in cmds} == {'end'}
 
 
@@ -435,7 +436,7 @@ def test_true_target_met_on_the_way_is_not_credited_to_the_track():
         _report(ctx, 'ugv_1', 40, (500.0, 0.0), mode='intercept',
                 identification=Identification((501.0, 2.0), True))])
     assert co.found['how'] == 'ugv_only' and co.found['uav'] is None
-    assert [e.type for e in ev] == ['identified', 'found']
+    assert [e.type for e in ev] == ['identified', 'found', 'search_end']
 
 
 def test_interceptor_reports_reached_only_at_its_target():

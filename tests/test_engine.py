@@ -107,11 +107,15 @@ def test_outcome_labels(busy):
     ctx, _, _, fast = busy
     for r in fast:
         types = [e.type for e in r.events]
+        # every log ends with its one search_end, which says why
+        assert types[-1] == 'search_end' and types.count('search_end') == 1
+        end = r.events[-1]
+        assert end.fields == {'reason': 'found' if r.found else 'time_up', 'found': r.found}
         if not r.found:
-            assert r.how is None and r.intercept_s is None and types[-1] == 'search_end'
+            assert r.how is None and r.intercept_s is None and end.t == ctx.time_of(ctx.n_steps)
             continue
-        f = r.events[-1]
-        assert f.type == 'found' and f.t == r.found_time_s
+        f = r.events[-2]
+        assert f.type == 'found' and f.t == r.found_time_s == end.t
         assert f.fields['how'] == r.how and f.fields['ugv'] == r.found_by['ugv']
         if r.how == 'uav_then_ugv':
             det = [e for e in r.events if e.type == 'detection'

@@ -181,8 +181,9 @@ def test_replay_writes_events_snapshots_and_gif(tmp_path, capsys):
     assert s['found'] and s['how'] == 'uav_then_ugv'
     events = [json.loads(line) for line in (out / 'events.jsonl').read_text().splitlines()]
     types = [e['type'] for e in events]
-    assert types[-1] == 'found' and 'track_lost' in types and 'abort' in types
-    assert events[-1]['t'] == s['found_time_s']
+    assert types[-2:] == ['found', 'search_end'] and 'track_lost' in types and 'abort' in types
+    assert events[-1]['reason'] == 'found'
+    assert events[-1]['t'] == events[-2]['t'] == s['found_time_s']
     # the detections are attributed to the targets they really were
     assert s['detections'][0]['target'] == 'true'
     snaps = sorted(out.glob('snapshot_*.png'))

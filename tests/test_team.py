@@ -15,97 +15,10 @@ import numpy as np
 import pytest
 
 import rosproc
+import teamproc
+from teamproc import Observer, RUN_TEAM, START_S, SEED
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-RUN_TEAM = str(rosproc.REPO_ROOT / 'scripts' / 'run_team.sh')
-SEED = 32  # example1 with this mission seed: uav_1 finds the true target early (the test checks)
-START_S = 90  # deadline for 15 nodes to come up on a loaded 2-core machine
-
-
-def _run_team(procs, run_dir: Path, *args, name='run_team'):
-    return procs.spawn([RUN_TEAM, '--log-dir', str(run_dir), *args], name=name)
-
-
-def _pids(run_dir: Path) -> dict:
-    p = run_dir / 'pids.json'
-    return json.loads(p.read_text()) if p.is_file() else {}
-
-
-def _processes_of(run_dir: Path) -> list:
-    """Live (non-zombie) processes started for this run: their command lines name its
-    params files."""
-    key = str(run_dir).encode()
-    out = []
-    for entry in os.listdir('/proc'):
-        if not entry.isdigit() or int(entry) == os.getpid():
-            continue
-        try:
-            with open(f'/proc/{entry}/cmdline', 'rb') as f:
-                cmd = f.read()
-            with open(f'/proc/{entry}/stat', 'rb') as f:
-                state = f.read().decode(errors='replace').rsplit(')', 1)[1].split()[0]
-        except OSError:
-            continue
-        if key in cmd and b'params.yaml' in cmd and state not in ('Z', 'X'):
-            out.append(int(entry))
-    return out
-
-
-def _state(pid: int):
-    try:
-        with open(f'/proc/{pid}/stat', 'rb') as f:
-            return f.read().decode(errors='replace').rsplit(')', 1)[1].split()[0]
-    except OSError:
-        return None
-
-
-def _assert_nothing_left(run_dir: Path, pids: dict):
-    """Every process of the run is gone: none running, none a zombie."""
-    assert pids, 'the supervisor wrote no pids.json'
-    left = _processes_of(run_dir)
-    assert not left, f'processes left behind: {left}'
-    states = {name: _state(pid) for name, pid in pids.items()}
-    assert all(st is None for st in states.values()), f'left behind: {states}'
-
-
-class Observer:
-    """An rclpy node in the test process watching the run: events, clock, heartbeats."""
-
-    def __init__(self, ros_node, ros_executor):
-        from diagnostic_msgs.msg import DiagnosticStatus
-        from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import String
-        from wisar_msgs_py import conversions as C
-        from wisar_msgs_py import topics as T
-        self.executor = ros_executor
-        self.node = ros_node('team_observer', start_parameter_services=False)
-        self.events, self.clock, self.states = [], [], {}
-        self.node.create_subscription(String, T.EVENTS,
-                                      lambda m: self.events.append(C.loads(m.data)),
-                                      T.QOS_EVENTS.profile())
-        self.node.create_subscription(Clock, T.CLOCK,
-                                      lambda m: self.clock.append(C.from_stamp(m.clock)),
-                                      T.QOS_CLOCK_SUB.profile())
-        self._hb = C.heartbeat_info
-        self.T = T
-
-    def watch_heartbeat(self, name):
-        from diagnostic_msgs.msg import DiagnosticStatus
-        self.node.create_subscription(
-            DiagnosticStatus, self.T.heartbeat_topic(name),
-            lambda m, n=name: self.states.__setitem__(n, self._hb(m)['state']),
-            self.T.QOS_HEARTBEAT.profile())
-
-    def until(self, predicate, timeout_s, what):
-        return rosproc.spin_until(self.executor, predicate, timeout_s, what)
-
-    def event(self, type_, **fields):
-        for e in self.events:
-            if e['type'] == type_ and all(e.get(k) == v for k, v in fields.items()):
-                return e
-        return None
-
 
 # ------------------------------------------------------------------------------- bad input
 BAD = {
@@ -151,7 +64,7 @@ def test_example1_finds_what_the_headless_engine_finds(procs, tmp_path):
     assert ref.found, 'precondition: the engine finds the target with this seed'
     run_dir = tmp_path / 'run'
     summary = tmp_path / 'summary.json'
-    child = _run_team(procs, run_dir, '--seed', str(SEED), '--summary', str(summary))
+    child = teamproc.run_team(procs, run_dir, '--seed', str(SEED), '--summary', str(summary))
     assert child.wait_exit(START_S + 120) == 0, child.describe()
     s = json.loads(summary.read_text())
     assert {'found', 'found_time_s', 'found_by', 'sim_s', 'wall_s', 'events'} <= set(s)
@@ -160,8 +73,10 @@ def test_example1_finds_what_the_headless_engine_finds(procs, tmp_path):
     assert abs(s['found_time_s'] - ref.found_time_s) <= ctx.dt_s
     assert s['sim_s'] == pytest.approx(ref.found_time_s - ctx.t_start_s, abs=ctx.dt_s)
     assert [e['type'] for e in s['events']] == [e.type for e in ref.events]
+    assert s['events'][-1]['type'] == 'search_end' and s['reason'] == 'found'
+    assert s['status'] == 'completed' and s['failure'] is None
     assert 'found at' in child.stdout()
-    _assert_nothing_left(run_dir, _pids(run_dir))
+    teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))
 
 
 # ------------------------------------------------------------------------------- signals
@@ -172,7 +87,7 @@ def test_ctrl_c_during_a_run_leaves_nothing_behind(procs, tmp_path, ros_node, ro
     obs = Observer(ros_node, ros_executor)
     run_dir = tmp_path / 'run'
     # paced, so that the search is still on when the signal comes
-    child = _run_team(procs, run_dir, '--seed', '1', '--realtime-factor', '5')
+    child = teamproc.run_team(procs, run_dir, '--seed', '1', '--realtime-factor', '5')
     obs.until(lambda: len(obs.clock) > 5 or not child.running(), START_S,
               'the search to be under way')
     assert child.running(), child.describe()
@@ -187,23 +102,23 @@ def test_ctrl_c_during_a_run_leaves_nothing_behind(procs, tmp_path, ros_node, ro
     obs.until(lambda: grids, 30, 'the latched obstacle grid')
     vals, _, _ = C.grid_to_array(grids[0])
     assert set(np.unique(vals)) <= {0, 100} and (vals == 100).any()
-    pids = _pids(run_dir)
+    pids = teamproc.pids(run_dir)
     assert len(pids) == 15
     child.signal_group(signal.SIGINT)  # what a terminal's Ctrl-C does
     assert child.wait_exit(10) == 130, child.describe()
-    _assert_nothing_left(run_dir, pids)
+    teamproc.assert_nothing_left(run_dir, pids)
     assert 'interrupted' in child.stdout()
 
 
 def test_sigterm_while_the_nodes_start_leaves_nothing_behind(procs, tmp_path):
     run_dir = tmp_path / 'run'
-    child = _run_team(procs, run_dir)
-    rosproc.wait_for(lambda: len(_pids(run_dir)) == 15 or not child.running(), 60,
+    child = teamproc.run_team(procs, run_dir)
+    rosproc.wait_for(lambda: len(teamproc.pids(run_dir)) == 15 or not child.running(), 60,
                      'the nodes to be started')
-    pids = _pids(run_dir)
+    pids = teamproc.pids(run_dir)
     child.signal_group(signal.SIGTERM)
     assert child.wait_exit(10) == 143, child.describe()
-    _assert_nothing_left(run_dir, pids)
+    teamproc.assert_nothing_left(run_dir, pids)
 
 
 # ------------------------------------------------------------------------------- faults
@@ -213,9 +128,9 @@ def test_hung_uav_is_lost_and_the_rest_replanned_then_the_coordinator_dies(
     for n in ('uav_1', 'ugv_1'):
         obs.watch_heartbeat(n)
     run_dir = tmp_path / 'run'
-    child = _run_team(procs, run_dir, '--seed', str(SEED))
+    child = teamproc.run_team(procs, run_dir, '--seed', str(SEED))
     obs.until(lambda: obs.clock or not child.running(), START_S, 'the first step')
-    pids = _pids(run_dir)
+    pids = teamproc.pids(run_dir)
     os.killpg(pids['uav_2'], signal.SIGSTOP)  # hangs: its heartbeat stops, DDS still sees it
     t_stop = time.monotonic()
     lost = obs.until(lambda: obs.event('agent_lost', vehicle='uav_2'), 15,
@@ -242,7 +157,7 @@ def test_hung_uav_is_lost_and_the_rest_replanned_then_the_coordinator_dies(
         assert child.wait_exit(10) == 130, child.describe()
     else:
         assert child.wait_exit(60) == 0, child.describe()
-    _assert_nothing_left(run_dir, pids)
+    teamproc.assert_nothing_left(run_dir, pids)
 
 
 def test_dispatched_ugv_that_dies_is_replaced_by_the_next_one(procs, tmp_path, ros_node,
@@ -250,11 +165,11 @@ def test_dispatched_ugv_that_dies_is_replaced_by_the_next_one(procs, tmp_path, r
     obs = Observer(ros_node, ros_executor)
     run_dir = tmp_path / 'run'
     # paced: the interception takes seconds of wall time, time enough to kill the UGV
-    child = _run_team(procs, run_dir, '--seed', str(SEED), '--realtime-factor', '4')
+    child = teamproc.run_team(procs, run_dir, '--seed', str(SEED), '--realtime-factor', '4')
     first = obs.until(lambda: obs.event('dispatch', uav='uav_1') or not child.running(),
                       START_S + 60, 'uav_1 to detect and a UGV to be dispatched')
     assert child.running(), child.describe()
-    pids = _pids(run_dir)
+    pids = teamproc.pids(run_dir)
     ugv = first['ugv']
     os.killpg(pids[ugv], signal.SIGKILL)
     obs.until(lambda: obs.event('agent_lost', vehicle=ugv), 15, f'{ugv} to be declared lost')
@@ -265,4 +180,4 @@ def test_dispatched_ugv_that_dies_is_replaced_by_the_next_one(procs, tmp_path, r
     assert again['t'] >= obs.event('agent_lost', vehicle=ugv)['t']
     child.signal_group(signal.SIGINT)
     assert child.wait_exit(10) == 130, child.describe()
-    _assert_nothing_left(run_dir, pids)
+    teamproc.assert_nothing_left(run_dir, pids)

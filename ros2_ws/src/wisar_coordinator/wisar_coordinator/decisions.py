@@ -32,7 +32,9 @@ Decisions, in the order they are taken within a step:
    involved in an interception is re-planned by the team planner on the curves restarted
    at the clue; the vehicles that resume later re-plan their own share on the new curves
    (the ``epoch`` of their commands).
-7. **End**: at ``t_end`` the search ends (``search_end``).
+7. **End**: at ``t_end`` the search ends.  Every event log ends with exactly one
+   ``search_end`` event, after ``found`` too; its ``reason`` is ``found`` or ``time_up``
+   (:data:`END_REASONS`), so a monitor can wait for that one event.
 
 Reports may be left out for vehicles that follow their plan with nothing to say (the
 headless engine does this between events); ``position_source(name, k)`` then gives such a
@@ -82,6 +84,10 @@ def intercept_time(d_xy, v_t_xy, speed_mps: float) -> float:
 #: Outcome labels (``found['how']``).
 HOW_UAV_THEN_UGV = 'uav_then_ugv'
 HOW_UGV_ONLY = 'ugv_only'
+#: Why a search ended (the ``reason`` of its ``search_end`` event, the last of every log).
+END_FOUND = 'found'
+END_TIME_UP = 'time_up'
+END_REASONS = (END_FOUND, END_TIME_UP)
 
 
 @dataclass
@@ -338,9 +344,7 @@ class Coordinator:
 
         # 7. end
         if k >= self.ctx.n_steps:
-            self.done = True
-            ev.append(Event('search_end', t, {'found': False}))
-            cmds.extend(Command(n, k, 'end') for n in self.names if self.alive[n])
+            self._finish(k, t, END_TIME_UP, cmds, ev)
         return cmds, ev
 
     def vehicle_lost(self, name: str, k: int, t: float) -> tuple[list[Command], list[Event]]:
@@ -373,7 +377,13 @@ class Coordinator:
                       't_detect': tr.t_detect_s if tr is not None else None}
         ev.append(Event('found', t, {'uav': uav, 'ugv': ugv, 'position': idn.position,
                                      'how': how}))
+        self._finish(k, t, END_FOUND, cmds, ev)
+
+    def _finish(self, k, t, reason, cmds, ev):
+        """The search is over: the one ``search_end`` event of the log (its last), and an
+        ``end`` command to every live vehicle."""
         self.done = True
+        ev.append(Event('search_end', t, {'reason': reason, 'found': reason == END_FOUND}))
         cmds.extend(Command(n, k, 'end') for n in self.names if self.alive[n])
 
     def _end_track(self, tr, k, t, cmds, ev, *, reason):

@@ -166,13 +166,59 @@ class TeamNode(Node):
             self.finished.set_result(result)
 
 
+#: Prefix of the one line a node prints on stderr when it dies of an exception; the
+#: supervisor finds it in the node's log (:func:`failure_line`).
+FAILED_PREFIX = 'failed: '
+
+
+def failure_summary(exc: BaseException) -> str:
+    """``Type: message (raised at file:line in function[, from file:line in function])``:
+    the exception and where it was raised, and the innermost frame of the project's own
+    code when the exception came from a library."""
+    import traceback
+    frames = traceback.extract_tb(exc.__traceback__)
+    text = f'{type(exc).__name__}: {exc}'
+    if not frames:
+        return text
+
+    def where(f):
+        parts = f.filename.replace('\\', '/').split('/')
+        return f'{"/".join(parts[-2:])}:{f.lineno} in {f.name}'
+
+    inner = frames[-1]
+    ours = next((f for f in reversed(frames) if '/wisar_' in f.filename.replace('\\', '/')),
+                None)
+    text += f' (raised at {where(inner)}'
+    if ours is not None and ours is not inner:
+        text += f', from {where(ours)}'
+    return text + ')'
+
+
+def failure_line(log_text: str, label: str) -> str | None:
+    """The failure summary a node of ``label`` left in its log, if any."""
+    mark = f'{label}: {FAILED_PREFIX}'
+    for line in reversed(log_text.splitlines()):
+        if line.startswith(mark):
+            return line[len(mark):]
+    return None
+
+
+def _report_failure(label: str, exc: BaseException) -> int:
+    import traceback
+    traceback.print_exception(exc, file=sys.stderr, limit=-12)
+    print(f'{label}: {FAILED_PREFIX}{failure_summary(exc)}', file=sys.stderr, flush=True)
+    return 1
+
+
 def run_node(make_node, label: str, args=None, *, until_finished: bool = False) -> int:
     """The Jazzy ``main()`` of every node of the team; returns the process exit status.
 
     ``rclpy.init``, then ``try: spin`` (until ``node.finished`` with ``until_finished``),
     ``except (KeyboardInterrupt, ExternalShutdownException)``, ``finally: destroy_node();
     rclpy.try_shutdown()``.  A bad scenario or parameter ends the node with one line on
-    stderr (prefixed by ``label``) and status 2."""
+    stderr (prefixed by ``label``) and status 2; any other exception with its traceback (the
+    innermost frames) and then one line ``<label>: failed: <Type>: <message> (raised at
+    <file>:<line> in <function>...)`` (:func:`failure_summary`), and status 1."""
     rclpy.init(args=args)
     node = None
     try:
@@ -184,8 +230,12 @@ def run_node(make_node, label: str, args=None, *, until_finished: bool = False) 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ScenarioError, ValueError) as exc:
+        if node is not None:  # raised while running, not a bad parameter or scenario
+            return _report_failure(label, exc)
         print(f'{label}: {exc}', file=sys.stderr)
         return 2
+    except Exception as exc:  # noqa: BLE001 - the node's last word, then exit 1
+        return _report_failure(label, exc)
     finally:
         if node is not None:
             node.destroy_node()

@@ -10,11 +10,14 @@ gets its own session (so its own process group), a parent-death signal, and its 
 log file of the run directory.  The supervisor then watches the search through
 ``/search/events`` (latched, so nothing is missed) and ``/clock``.
 
-When the search ends (a ``found`` or ``search_end`` event and the world's exit) it stops the
-nodes, prints a short summary and writes the summary JSON (``--summary``).  On Ctrl-C or
-SIGTERM, or when the world fails, it stops every child it started: SIGINT to each group, then
-SIGTERM, then SIGKILL, all within :data:`STOP_BUDGET_S`, and reaps them all (no orphans, no
-zombies).  A vehicle that dies is not an error (the coordinator re-plans without it).
+When the search ends (its one ``search_end`` event, whose ``reason`` -- ``found`` or
+``time_up`` -- the summary copies, and the world's exit) it stops the nodes, prints a short
+summary and writes the summary JSON (``--summary``).  On Ctrl-C or SIGTERM, or when the world
+fails, it stops every child it started: SIGINT to each group, then SIGTERM, then SIGKILL, all
+within :data:`STOP_BUDGET_S`, and reaps them all (no orphans, no zombies).  A failed run
+(status ``failed``) is told in one line on stderr that names the node and what happened: the
+exception and where it was raised, or the signal that killed it.  A vehicle that dies is not
+an error (the coordinator re-plans without it).
 
 Exit codes: 0 search completed (found or not), 1 run failed (a node failed to start, the
 world died, ``--max-wall-s`` passed), 2 bad command line or scenario, 130 interrupted by
@@ -175,6 +178,13 @@ class Child:
         return '\n'.join(lines[-n:])
 
 
+def _executable_label(name: str) -> str | None:
+    """The label a node's ``main()`` prefixes its last words with (its console script)."""
+    role = name if name in EXECUTABLES else name.split('_')[0]
+    entry = EXECUTABLES.get(role)
+    return entry[0] if entry else None
+
+
 def _executable(role: str, name: str = '') -> list:
     """The command that starts a node of ``role``.  With ``WISAR_PROFILE_DIR`` set, the node
     runs under cProfile and leaves ``<name>.prof`` there (for docs/ros.md's profile)."""
@@ -252,6 +262,8 @@ class Supervisor:
         self.t0 = time.monotonic()
         self.quiet = args.quiet
         self.failed_start: Child | None = None
+        self.failure: dict | None = None
+        self.stopped_with: dict = {}  # node -> the last signal its stop needed
 
     def log(self, text: str):
         if not self.quiet:
@@ -311,7 +323,7 @@ class Supervisor:
             except MessageError:
                 return
             self.events.append(d)
-            if d.get('type') in ('found', 'search_end') and self.end_event is None:
+            if d.get('type') == 'search_end' and self.end_event is None:
                 self.end_event = d
 
         def on_clock(msg):
@@ -331,7 +343,7 @@ class Supervisor:
             self.log(f'started {len(self.children)} nodes (logs in {self.run_dir})')
             status = self._watch()
         finally:
-            stop_children(self.children, self.log)
+            self.stopped_with = stop_children(self.children, self.log)
             # the mapped terrain and curves (~60 MB) are of no use once the nodes are gone
             shutil.rmtree(self.run_dir / 'context', ignore_errors=True)
             for s, h in old.items():
@@ -357,8 +369,8 @@ class Supervisor:
                 executor.spin_once(timeout_sec=0.1)
                 now = time.monotonic()
                 if self.args.max_wall_s and now - self.t0 > self.args.max_wall_s:
-                    self.log(f'giving up after {self.args.max_wall_s:g} s of wall time')
-                    return 'timeout'
+                    return self._fail('wall_time', None,
+                                      f'gave up after {self.args.max_wall_s:g} s of wall time')
                 for c in self.children:
                     if c.returncode is None and c.reap():
                         self._child_exited(c)
@@ -370,12 +382,15 @@ class Supervisor:
                     while time.monotonic() < deadline and self.end_event is None:
                         executor.spin_once(timeout_sec=0.05)
                     if world.returncode != 0:
-                        return 'world_failed'
+                        return self._fail('world', world, self._death(world))
+                    if self.end_event is None:
+                        return self._fail('world', world, 'exited before the search ended')
                     return 'completed'
                 if ended_at is not None and now - ended_at > WORLD_EXIT_GRACE_S:
                     return 'completed'
-                if self.failed_start is not None:
-                    return 'start_failed'  # a node could not start: no point waiting
+                if self.failed_start is not None:  # a node could not start: no point waiting
+                    c = self.failed_start
+                    return self._fail('start', c, self._death(c) + ' while starting')
         finally:
             executor.remove_node(node)
             node.destroy_node()
@@ -387,16 +402,45 @@ class Supervisor:
             # before the first step nothing is a fault to ride out: a node that cannot
             # start (bad parameters, an import error) fails the run at once
             self.failed_start = c
-            print(f'{PROG}: {c.name} exited with code {c.returncode} while starting:\n'
-                  f'{c.tail()}', file=sys.stderr, flush=True)
             return
         if c.name == 'world':
-            if c.returncode != 0:
-                self.log(f'world exited with code {c.returncode}:\n{c.tail()}')
-            return
+            return  # judged by _watch
         level = 'exited' if c.returncode == 0 else f'exited with code {c.returncode}'
         self.log(f'{c.name} {level}' + (f':\n{c.tail(6)}' if c.returncode not in (0, None)
                                          and c.returncode > 0 else ''))
+
+    def _death(self, c: Child) -> str:
+        """How a node ended, in words: its exception and where it was raised (the line
+        :func:`wisar_msgs_py.node_common.run_node` leaves in its log), or the signal or exit
+        code."""
+        from wisar_msgs_py.node_common import failure_line
+        code = c.returncode
+        if code is not None and code < 0:
+            try:
+                return f'killed by {signal.Signals(-code).name}'
+            except ValueError:
+                return f'killed by signal {-code}'
+        try:
+            text = c.log_path.read_text(errors='replace')
+        except OSError:
+            text = ''
+        label = _executable_label(c.name)
+        why = failure_line(text, label) if label else None
+        return f'exited with code {code}' + (f': {why}' if why else '')
+
+    def _fail(self, phase: str, c: Child | None, what: str) -> str:
+        """The run failed: one line on stderr naming the node and what happened (its
+        log's tail below it when that helps), recorded for the summary."""
+        node = c.name if c is not None else None
+        self.failure = {'phase': phase, 'node': node,
+                        'exit_code': c.returncode if c is not None else None, 'error': what}
+        line = f'{PROG}: ' + (f'the {node} node {what}' if node else what)
+        tail = c.tail() if c is not None and c.returncode and c.returncode > 0 else ''
+        print(line + (f'\n{tail}' if tail and phase == 'start' else ''), file=sys.stderr,
+              flush=True)
+        if tail and phase != 'start':
+            self.log(f'last lines of {c.log_path}:\n{tail}')
+        return 'failed'
 
     # ------------------------------------------------------------------ summary
     def summary(self, status: str) -> dict:
@@ -430,11 +474,14 @@ class Supervisor:
             'mode': ('lockstep' if not self.args.realtime_factor
                      else f'paced {self.args.realtime_factor:g}x'),
             'status': status,
+            'reason': self.end_event.get('reason') if self.end_event else None,
+            'failure': self.failure,
             'vehicles': len(self.ctx.vehicles),
             'lost': lost,
             'cpu_s': {c.name: (round(c.cpu_s, 3) if c.cpu_s is not None else None)
                       for c in self.children},
             'exit_codes': {c.name: c.returncode for c in self.children},
+            'stopped_with': dict(self.stopped_with),
             'run_dir': str(self.run_dir),
             'events': self.events,
         }
@@ -450,10 +497,12 @@ class Supervisor:
                      f' and {s["found_by"]["ugv"]} ({s["how"]})')
         elif status == 'completed':
             head += 'not found'
+        elif status == 'failed':
+            f = self.failure
+            head += 'failed: ' + (f'the {f["node"]} node {f["error"]}' if f['node']
+                                  else f['error'])
         else:
-            head += {'interrupted': 'interrupted', 'timeout': 'gave up (wall-time limit)',
-                     'world_failed': 'the world node failed',
-                     'start_failed': 'a node failed to start'}.get(status, status)
+            head += status
         rate = s['realtime_factor']
         lines = [head,
                  f'  {s["sim_s"]:.0f} s simulated in {s["wall_s"]:.1f} s of wall time'
