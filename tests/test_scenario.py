@@ -5,6 +5,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -147,6 +148,35 @@ BAD = [
      'must be positive'),
 ]
 
+# Settings that scale memory or time, each refused with the key and its limit (LIMITS).
+OVERSIZED = [
+    ('90 million steps', edit('time.end_s', 90_000_000), 'time.end_s',
+     'more than the limit of 200,000'),
+    ('long step count', edit('time', {'start_s': 0, 'end_s': 300_000, 'step_s': 1.0}),
+     'time.end_s', 'more than the limit of 200,000'),
+    ('curve table', edit('time', {'start_s': 3600, 'end_s': 300_000, 'step_s': 10.0}),
+     'time.end_s', 'cells, more than the limit of 1.5e+08'),
+    ('fine curve times', edit('curves', {'dt_s': 1.0}), 'curves.dt_s',
+     'more than the limit of 1.5e+08'),
+    ('curve samples', edit('curves', {'samples': 10_000_000}), 'curves.samples',
+     'must be at most 200000'),
+    ('curve samples x times', edit('curves', {'samples': 200_000, 'dt_s': 2.0,
+                                              'bearings': 8, 'percentiles': 3}),
+     'curves.samples', 'more than the limit of 2e+08'),
+    ('curve bearings', edit('curves', {'bearings': 100_000}), 'curves.bearings',
+     'must be at most 3600'),
+    ('curve percentiles', edit('curves', {'percentiles': 100_000}), 'curves.percentiles',
+     'must be at most 1001'),
+    ('grid cells', edit('terrain', {'kind': 'flat', 'size_m': 100_000, 'resolution_m': 1}),
+     'terrain.resolution_m', 'more than the limit of 4,000 a side'),
+    ('false targets', edit('target.false_count', 5000), 'target.false_count',
+     'must be at most 100'),
+    ('vehicles', edit('team.ugvs.count', 100_000), 'team.ugvs.count', 'must be at most 200'),
+    ('vehicle list', edit('team.uavs', [{'speed_mps': 50, 'radius_m': 30}] * 201), 'team.uavs',
+     'more than the limit of 200'),
+]
+BAD += OVERSIZED
+
 
 def _check_line(msg, key, words):
     assert '\n' not in msg.strip()
@@ -180,6 +210,24 @@ def test_bad_files(tmp_path):
         load_scenario(f)
 
 
+def test_oversized_terrain_file_is_refused_before_it_is_loaded(tmp_path):
+    from wisar_msgs_py.scenario import LIMITS
+    from wisar_msgs_py.terrain import TerrainError, terrain_from_spec
+    n = LIMITS.grid_side_cells + 1
+    # the arrays' headers say n x 2 cells; only their size is read, not their contents
+    np.savez(tmp_path / 'big.npz', elevation_m=np.zeros((n, 2)), trees=np.zeros((n, 2), bool),
+             obstacles=np.zeros((n, 2), bool))
+    (tmp_path / 'big.yaml').write_text('origin_xy: [0, 0]\nresolution_m: 1\n')
+    f = tmp_path / 's.yaml'
+    f.write_text(yaml.safe_dump(edit('terrain', {'kind': 'file', 'path': 'big.npz'})))
+    sc = load_scenario(f)
+    with pytest.raises(TerrainError) as exc:
+        terrain_from_spec(sc.terrain, sc.seed)
+    msg = str(exc.value)
+    assert msg.startswith('terrain.path: big.npz: ') and f'{n} x 2 cells' in msg
+    assert 'more than the limit' in msg and '\n' not in msg
+
+
 def test_terrain_file_is_found_beside_the_scenario(tmp_path):
     terr = Terrain.flat(2000, 50)
     terr.obstacles[5, 5] = True
@@ -195,7 +243,7 @@ def test_terrain_file_is_found_beside_the_scenario(tmp_path):
 
 
 CLI_BAD = ['unknown top key', 'wrong type: string', 'NaN', 'negative vehicle speed',
-           'end before start', 'missing terrain file']
+           'end before start', 'missing terrain file', '90 million steps']
 
 
 def test_bad_scenarios_through_the_script(tmp_path):

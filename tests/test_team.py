@@ -32,6 +32,9 @@ BAD = {
     'end_before_start': (lambda t: t.replace('end_s: 11000', 'end_s: 8000'),
                          'time.end_s: must be greater than time.start_s'),
     'missing_file': (None, 'no such scenario file'),
+    # 447 GiB of curve table and 90 million steps: refused before anything is allocated
+    'oversized': (lambda t: t.replace('end_s: 11000', 'end_s: 90000000'),
+                  'time.end_s: the search of'),
 }
 
 

@@ -76,6 +76,14 @@ def main(argv=None) -> int:
             return _fail(f'--samples: must be at least 100, got {args.samples}')
         sc = dataclasses.replace(sc, curves=dataclasses.replace(sc.curves,
                                                                 samples=args.samples))
+        from wisar_msgs_py.scenario import LIMITS, check_limits
+        if args.samples > LIMITS.curve_samples:
+            return _fail(f'--samples: must be at most {LIMITS.curve_samples:,}, '
+                         f'got {args.samples:,}')
+        try:
+            check_limits(sc)
+        except ScenarioError as exc:
+            return _fail(f'--samples: {exc}')
     try:
         terrain = terrain_from_spec(sc.terrain, sc.seed, centre_xy=sc.lkp)
     except (TerrainError, OSError) as exc:

@@ -33,6 +33,35 @@ class ScenarioError(ValueError):
 
 
 @dataclass(frozen=True)
+class Limits:
+    """What one scenario may ask of this machine (2 cores, tens of GiB): every setting that
+    scales memory or time is checked against these before anything is built, so an
+    oversized scenario is refused with one line naming the key and the limit instead of
+    failing half-way (a numpy allocation of hundreds of GiB, or hours of work).
+
+    ``steps``: control steps of a search, ``(end_s - start_s) / step_s``; ``curve_cells``:
+    the iso-probability table, times ``end_s / curves.dt_s + 1`` x percentiles x bearings
+    (8 bytes each); ``curve_walk_values``: the Monte Carlo's sampled positions, samples x
+    curve times (16 bytes each); ``grid_cells``: terrain cells (``(size_m /
+    resolution_m)^2``); ``grid_side_cells``: cells along one side."""
+
+    steps: int = 200_000
+    curve_samples: int = 200_000
+    curve_bearings: int = 3600
+    curve_percentiles: int = 1001
+    curve_cells: int = 150_000_000
+    curve_walk_values: int = 200_000_000
+    grid_cells: int = 16_000_000
+    grid_side_cells: int = 4000
+    false_targets: int = 100
+    vehicles_per_fleet: int = 200
+
+
+#: The limits every scenario is checked against (documented in the README).
+LIMITS = Limits()
+
+
+@dataclass(frozen=True)
 class MotionModel:
     """Parameters of the lost-person random walk (paper eq. 1)."""
 
@@ -295,7 +324,7 @@ def parse_scenario(data: Any, source: str = 'scenario', base_dir: Path | None = 
         true_count=r.number(tg, 'target', 'true_count', 1, integer=True, nonneg=True,
                             maximum=1),
         false_count=r.number(tg, 'target', 'false_count', 0, integer=True, nonneg=True,
-                             maximum=100),
+                             maximum=LIMITS.false_targets),
         start=r.point(tg, 'target', 'start', None),
     )
 
@@ -315,11 +344,11 @@ def parse_scenario(data: Any, source: str = 'scenario', base_dir: Path | None = 
         cv = r.mapping(top['curves'], 'curves', _CURVES)
         curves = CurveSpec(
             samples=r.number(cv, 'curves', 'samples', curves.samples, integer=True,
-                             minimum=100),
+                             minimum=100, maximum=LIMITS.curve_samples),
             bearings=r.number(cv, 'curves', 'bearings', curves.bearings, integer=True,
-                              minimum=8),
+                              minimum=8, maximum=LIMITS.curve_bearings),
             percentiles=r.number(cv, 'curves', 'percentiles', curves.percentiles, integer=True,
-                                 minimum=3),
+                                 minimum=3, maximum=LIMITS.curve_percentiles),
             dt_s=r.number(cv, 'curves', 'dt_s', curves.dt_s, positive=True),
             pool_pct=r.number(cv, 'curves', 'pool_pct', curves.pool_pct, positive=True,
                               maximum=100),
@@ -344,10 +373,49 @@ def parse_scenario(data: Any, source: str = 'scenario', base_dir: Path | None = 
             clues.append(Clue(t_s=t_s, position=r.point(cd, key, 'position'), age_s=age_s))
         clues.sort(key=lambda c: c.t_s)
 
-    return Scenario(name=name, seed=seed, start_s=start_s, end_s=end_s, lkp=lkp, target=target,
-                    terrain=terrain, team=team, method=method, step_s=step_s,
-                    sweep_ugv_radius_m=sweep, curves=curves, clues=tuple(clues),
-                    description=description, source=source)
+    sc = Scenario(name=name, seed=seed, start_s=start_s, end_s=end_s, lkp=lkp, target=target,
+                  terrain=terrain, team=team, method=method, step_s=step_s,
+                  sweep_ugv_radius_m=sweep, curves=curves, clues=tuple(clues),
+                  description=description, source=source)
+    check_limits(sc)
+    return sc
+
+
+def check_limits(sc: Scenario, limits: Limits = LIMITS) -> None:
+    """Refuse (:class:`ScenarioError`, one line naming the key and the limit) a scenario
+    whose search, curves or terrain would need more memory or time than :data:`LIMITS`
+    allows.  Sizes are computed from the settings alone: nothing is allocated."""
+    def fail(key, problem):
+        raise ScenarioError(f'{sc.source}: {key}: {problem}')
+
+    steps = math.floor((sc.end_s - sc.start_s) / sc.step_s + 1e-9)
+    if steps > limits.steps:
+        fail('time.end_s', f'the search of {sc.end_s - sc.start_s:g} s has {steps:,} steps of '
+                           f'{sc.step_s:g} s, more than the limit of {limits.steps:,} (shorten '
+                           f'the search or lengthen time.step_s)')
+    cv = sc.curves
+    n_times = math.floor(sc.end_s / cv.dt_s + 1e-9) + 2  # the grid 0..end_s (and end_s)
+    cells = n_times * cv.percentiles * cv.bearings
+    if cells > limits.curve_cells:
+        key = 'curves.dt_s' if cv.dt_s < CurveSpec.dt_s else 'time.end_s'
+        fail(key, f'the curve table of {n_times:,} times (every curves.dt_s = {cv.dt_s:g} s '
+                  f'up to time.end_s = {sc.end_s:g} s) x {cv.percentiles} percentiles x '
+                  f'{cv.bearings} bearings has {cells:.3g} cells, more than the limit of '
+                  f'{limits.curve_cells:.3g} (coarsen curves.dt_s, curves.percentiles or '
+                  f'curves.bearings)')
+    walk = n_times * cv.samples
+    if walk > limits.curve_walk_values:
+        fail('curves.samples', f'{cv.samples:,} samples at {n_times:,} curve times '
+                               f'(time.end_s / curves.dt_s) make {walk:.3g} positions, more '
+                               f'than the limit of {limits.curve_walk_values:.3g} (fewer '
+                               f'samples or a coarser curves.dt_s)')
+    tr = sc.terrain
+    if tr.kind in ('flat', 'generated'):
+        side = math.ceil(tr.size_m / tr.resolution_m - 1e-9)
+        if side > limits.grid_side_cells or side * side > limits.grid_cells:
+            fail('terrain.resolution_m', f'{tr.resolution_m:g} m over size_m {tr.size_m:g} m '
+                                         f'makes {side:,} x {side:,} cells, more than the '
+                                         f'limit of {limits.grid_side_cells:,} a side')
 
 
 def _parse_terrain(r: _Reader, value: Any, base_dir: Path | None) -> TerrainSpec:
@@ -372,9 +440,6 @@ def _parse_terrain(r: _Reader, value: Any, base_dir: Path | None) -> TerrainSpec
         size_m=r.number(d, 'terrain', 'size_m', dflt.size_m, positive=True),
         resolution_m=r.number(d, 'terrain', 'resolution_m', dflt.resolution_m, positive=True),
     )
-    if spec['size_m'] / spec['resolution_m'] > 4000:
-        r.fail('terrain.resolution_m', f'too fine for size_m {spec["size_m"]:g} '
-                                       f'(at most 4000 cells a side)')
     if kind == 'generated':
         spec.update(
             seed=r.number(d, 'terrain', 'seed', None, integer=True, nonneg=True),
@@ -463,9 +528,13 @@ def _parse_fleet(r: _Reader, value: Any, key: str, kind: str, lkp) -> tuple[tupl
                 r.fail(f'{key}.vehicles', f'must be a list, got {_tname(items)}')
             shared = {k: d[k] for k in _VEHICLE if k in d}
         else:
-            count = r.number(d, key, 'count', integer=True, nonneg=True, maximum=200)
+            count = r.number(d, key, 'count', integer=True, nonneg=True,
+                             maximum=LIMITS.vehicles_per_fleet)
             shared = {k: d[k] for k in _VEHICLE if k in d}
             items = [{} for _ in range(count)]
+    if len(items) > LIMITS.vehicles_per_fleet:
+        r.fail(key, f'has {len(items)} vehicles, more than the limit of '
+                    f'{LIMITS.vehicles_per_fleet}')
     for i, item in enumerate(items):
         if isinstance(value, list):
             ikey = f'{key}[{i}]'

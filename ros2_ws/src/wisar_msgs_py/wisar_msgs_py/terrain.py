@@ -249,6 +249,18 @@ class Terrain:
             raise TerrainError(f'{meta_p}: resolution_m: must be a positive number, '
                                f'got {res!r}')
         try:
+            shapes = _npz_shapes(npz)
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            raise TerrainError(f'{npz}: not a terrain array file '
+                               f'({exc.__class__.__name__})') from None
+        from wisar_msgs_py.scenario import LIMITS
+        for name, shp in shapes.items():
+            cells = int(np.prod(shp)) if shp else 1
+            if cells > LIMITS.grid_cells or any(n > LIMITS.grid_side_cells for n in shp):
+                raise TerrainError(f'terrain.path: {npz.name}: {name} has {" x ".join(map(str, shp))} '
+                                   f'cells, more than the limit of {LIMITS.grid_cells:,} '
+                                   f'({LIMITS.grid_side_cells:,} a side)')
+        try:
             with np.load(npz) as data:
                 arrays = {k: data[k] for k in ('elevation_m', 'trees', 'obstacles')}
         except KeyError as exc:
@@ -261,6 +273,22 @@ class Terrain:
             raise TerrainError(f'{meta_p}: shape: {list(shape)} differs from the arrays '
                                f'{list(arrays["elevation_m"].shape)}')
         return cls((float(o[0]), float(o[1])), float(res), **arrays)
+
+
+def _npz_shapes(npz) -> dict:
+    """The shape of every array of an ``.npz`` file, read from the headers alone (nothing is
+    loaded, so an oversized file is refused before it costs memory)."""
+    out = {}
+    with zipfile.ZipFile(npz) as z:
+        for info in z.infolist():
+            if not info.filename.endswith('.npy'):
+                continue
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0)
+                out[info.filename[:-4]] = tuple(read(f)[0])
+    return out
 
 
 def generate_terrain(spec, rng: np.random.Generator, centre_xy=(0.0, 0.0)) -> Terrain:
