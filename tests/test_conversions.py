@@ -284,6 +284,35 @@ def test_terrain_layers_follow_the_grid_convention():
     assert grids['elevation'].info.origin.position.z == pytest.approx(elev.min())
 
 
+def test_elevation_image_carries_metres_cell_for_cell():
+    rng = np.random.default_rng(9)
+    ny, nx = 6, 9
+    elev = rng.uniform(-420.0, 4800.0, (ny, nx))  # the Dead Sea shore to an alpine summit
+    tr = Terrain((-90.0, -60.0), 20.0, elev, np.zeros((ny, nx), bool), np.zeros((ny, nx), bool))
+    img = C.elevation_to_image(tr, stamp_s=8000.0)
+    assert (img.height, img.width, img.step) == (ny, nx, 4 * nx)
+    assert img.encoding == '32FC1' and img.is_bigendian == 0 and img.header.frame_id == 'map'
+    assert C.from_stamp(img.header.stamp) == 8000.0
+    back = C.image_to_elevation(img)
+    assert np.abs(back - elev).max() < 0.01  # metres, to 1 cm
+    # the same cells as the grids: row 0 south, column 0 west
+    grid = C.terrain_to_grids(tr)['elevation']
+    assert (grid.info.height, grid.info.width) == back.shape
+    iy, ix = 4, 7
+    x = tr.origin_xy[0] + (ix + 0.5) * tr.resolution_m
+    y = tr.origin_xy[1] + (iy + 0.5) * tr.resolution_m
+    assert back[iy, ix] == pytest.approx(float(tr.elevation(np.array([[x, y]]))[0]), abs=0.01)
+    # an independent reading of the bytes: little-endian float32, row by row
+    raw = np.frombuffer(bytes(img.data), dtype='<f4').reshape(ny, nx)
+    assert_allclose(raw, elev, atol=0.01)
+    for field, value, words in (('encoding', 'mono8', 'must be 32FC1'), ('step', 3, 'step'),
+                                ('height', ny + 1, 'bytes for')):
+        bad = C.elevation_to_image(tr)
+        setattr(bad, field, value)
+        with pytest.raises(C.MessageError, match=words):
+            C.image_to_elevation(bad)
+
+
 def test_curves_become_closed_line_strips_on_the_curves():
     from wisar_coordinator.curves import IsoCurves
     nb = 36

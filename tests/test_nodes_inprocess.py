@@ -111,7 +111,10 @@ def test_latecomer_receives_the_latched_terrain(ctx, nodes, ros_executor):
     for topic in (T.OBSTACLES, T.TREE_COVER, T.ELEVATION):
         late.create_subscription(OccupancyGrid, topic, lambda m, t=topic: got.setdefault(t, m),
                                  T.QOS_LATCHED.profile())
-    _spin(ros_executor, lambda: len(got) == 3, 30, 'the three terrain layers')
+    from sensor_msgs.msg import Image
+    late.create_subscription(Image, T.ELEVATION_M, lambda m: got.setdefault(T.ELEVATION_M, m),
+                             T.QOS_LATCHED.profile())
+    _spin(ros_executor, lambda: len(got) == 4, 30, 'the four terrain layers')
     tr = ctx.terrain
     obst, origin, res = C.grid_to_array(got[T.OBSTACLES])
     np.testing.assert_array_equal(obst, np.where(tr.obstacles, 100, 0))
@@ -119,6 +122,8 @@ def test_latecomer_receives_the_latched_terrain(ctx, nodes, ros_executor):
     np.testing.assert_array_equal(trees, np.where(tr.trees, 100, 0))
     assert origin == tr.origin_xy and res == pytest.approx(tr.resolution_m)
     assert got[T.ELEVATION].info.origin.position.z == pytest.approx(tr.elevation_m.min())
+    metres = C.image_to_elevation(got[T.ELEVATION_M])
+    assert np.abs(metres - tr.elevation_m).max() < 0.01
 
 
 # ------------------------------------------------------------------------------- a hand-driven peer

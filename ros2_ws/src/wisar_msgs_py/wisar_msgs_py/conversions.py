@@ -38,6 +38,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from sensor_msgs.msg import Image
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -649,9 +650,9 @@ def terrain_to_grids(terrain, *, stamp_s: float = 0.0,
 
     * ``obstacles``: 100 impassable, 0 free;
     * ``tree_cover``: 100 under trees (hidden from the air), 0 open;
-    * ``elevation``: 0..100, linear from the lowest to the highest cell; the lowest
-      elevation (m) is the origin's ``z`` (the span is the scenario's relief, an
-      OccupancyGrid cannot carry it).
+    * ``elevation``: 0..100, linear from the lowest to the highest cell, for displays; the
+      lowest elevation (m) is the origin's ``z``.  The metres themselves go beside it as
+      an image (:func:`elevation_to_image`).
     """
     e = terrain.elevation_m
     lo, hi = float(e.min()), float(e.max())
@@ -662,6 +663,46 @@ def terrain_to_grids(terrain, *, stamp_s: float = 0.0,
         'tree_cover': _grid(np.where(terrain.trees, 100, 0), terrain, stamp_s, frame_id),
         'elevation': _grid(elev, terrain, stamp_s, frame_id, z_m=lo),
     }
+
+
+#: Encoding of the elevation image: one little-endian float32 per cell, metres.
+ELEVATION_ENCODING = '32FC1'
+
+
+def elevation_to_image(terrain, *, stamp_s: float = 0.0, frame_id: str = FRAME_MAP) -> Image:
+    """The terrain's elevation in metres as ``sensor_msgs/Image`` (``32FC1``): ``height``
+    rows by ``width`` columns, the same cells in the same order as the OccupancyGrid layers
+    (row 0 the southern edge, column 0 the western; the grid's ``info`` gives the origin and
+    resolution), ``step`` = 4 x width bytes, little-endian.  float32 keeps any elevation on
+    Earth to better than 1 mm."""
+    e = np.ascontiguousarray(terrain.elevation_m, dtype='<f4')
+    msg = Image()
+    msg.header.stamp = to_stamp(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = (int(n) for n in e.shape)
+    msg.encoding = ELEVATION_ENCODING
+    msg.is_bigendian = 0
+    msg.step = 4 * msg.width
+    msg.data = array.array('B', e.tobytes())
+    return msg
+
+
+def image_to_elevation(msg: Image, where: str = 'elevation') -> np.ndarray:
+    """The elevation (m) of an :func:`elevation_to_image` message, shape ``(height, width)``
+    (MessageError naming the field when the layout is not that one)."""
+    if msg.encoding != ELEVATION_ENCODING:
+        raise MessageError(f'{where}.encoding: must be {ELEVATION_ENCODING}, '
+                           f'got {msg.encoding!r}')
+    h, w = int(msg.height), int(msg.width)
+    if int(msg.step) != 4 * w:
+        raise MessageError(f'{where}.step: must be {4 * w} (4 x width), got {msg.step}')
+    data = bytes(memoryview(msg.data)) if isinstance(msg.data, array.array) else bytes(msg.data)
+    if len(data) != 4 * w * h:
+        raise MessageError(f'{where}.data: {len(data)} bytes for {w} x {h} float32')
+    e = np.frombuffer(data, dtype='>f4' if msg.is_bigendian else '<f4').reshape(h, w)
+    if not np.isfinite(e).all():
+        raise MessageError(f'{where}.data: not finite')
+    return e.astype(float)
 
 
 def grid_to_array(msg: OccupancyGrid, where: str = 'grid'):

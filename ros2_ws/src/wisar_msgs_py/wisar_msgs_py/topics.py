@@ -29,6 +29,8 @@ CLOCK = '/clock'
 OBSTACLES = '/world/obstacles'
 TREE_COVER = '/world/tree_cover'
 ELEVATION = '/world/elevation'
+#: The elevation in metres (sensor_msgs/Image, 32FC1, the cells of the grids above; latched).
+ELEVATION_M = '/world/elevation_m'
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
 TARGETS = '/world/targets'
 #: Step records (std_msgs/String, one JSON object each).

@@ -20,7 +20,8 @@ docs/architecture.md over ROS:
 A vehicle is dropped from the step when the coordinator declares it lost (the ``lost`` list
 of its commands) or when the world's own heartbeat watchdog does.  Without a coordinator
 (its heartbeat silent) the world subscribes to the vehicles' reports itself (latched, so it
-gets the current step's) and goes on with the vehicles alone.  The terrain layers are
+gets the current step's) and goes on with the vehicles alone.  The terrain layers (three
+OccupancyGrids, and the elevation in metres as a 32FC1 Image on ``/world/elevation_m``) are
 published once, latched (TRANSIENT_LOCAL), for latecomers.  The node completes
 ``finished`` when the search is over.
 """
@@ -34,6 +35,7 @@ import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import OccupancyGrid, Odometry
+from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from wisar_coordinator.node import load_context
@@ -81,6 +83,7 @@ class WorldNode(TeamNode):
             'tree_cover': self.pub(OccupancyGrid, T.TREE_COVER, T.QOS_LATCHED),
             'elevation': self.pub(OccupancyGrid, T.ELEVATION, T.QOS_LATCHED),
         }
+        self.elevation_pub = self.pub(Image, T.ELEVATION_M, T.QOS_LATCHED)
         self.obs_pub = self.pub(String, T.OBSERVATIONS, T.QOS_STEP)
         self.det_pubs = {n: self.pub(Odometry, T.vehicle_topic(n, T.DETECTIONS), T.QOS_STEP)
                          for n in self.names}
@@ -111,6 +114,7 @@ class WorldNode(TeamNode):
         grids = C.terrain_to_grids(tr, stamp_s=self.ctx.t_start_s)
         for key, pub in self.grid_pubs.items():
             pub.publish(grids[key])
+        self.elevation_pub.publish(C.elevation_to_image(tr, stamp_s=self.ctx.t_start_s))
 
     # ------------------------------------------------------------------ liveness
     def _on_heartbeat(self, name, info):
