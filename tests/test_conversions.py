@@ -252,9 +252,16 @@ def test_heartbeat_round_trip():
     hb = C.heartbeat('uav_3', 'failsafe', ready=True, k=42)
     assert hb.level == hb.OK
     assert C.heartbeat_info(hb) == {'name': 'uav_3', 'state': 'failsafe', 'ready': True,
-                                    'k': 42}
-    hb = C.heartbeat('coordinator', 'starting', ready=False)
+                                    'k': 42, 'busy': False}
+    hb = C.heartbeat('coordinator', 'starting', ready=False, busy=True)
     assert hb.level == hb.WARN and C.heartbeat_info(hb)['k'] is None
+    assert C.heartbeat_info(hb)['busy'] is True
+    # a malformed heartbeat reads as not ready, no step, not busy
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    bad = DiagnosticStatus(name='uav_9', values=[KeyValue(key='k', value='NaN'),
+                                                 KeyValue(key='ready', value='yes')])
+    assert C.heartbeat_info(bad) == {'name': 'uav_9', 'state': '', 'ready': False, 'k': None,
+                                     'busy': False}
 
 
 # ------------------------------------------------------------------------------- terrain, curves

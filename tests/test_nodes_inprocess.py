@@ -286,7 +286,7 @@ def test_coordinator_declares_a_silent_vehicle_lost_and_replans_the_rest(ctx, no
     _spin(ros_executor, lambda: any(e['type'] == 'replan' for e in events), 120,
           'the events of the loss')
     lost = [e for e in events if e['type'] == 'agent_lost']
-    assert lost == [{'t': t0, 'type': 'agent_lost', 'vehicle': 'uav_2'}]
+    assert lost == [{'t': t0, 'type': 'agent_lost', 'vehicle': 'uav_2', 'reason': 'heartbeat'}]
     replan = next(e for e in events if e['type'] == 'replan')
     assert replan['reason'] == 'agent_lost' and 'uav_2' not in replan['vehicles']
     assert set(replan['vehicles']) == set(names) - {'uav_2'}

@@ -19,6 +19,11 @@ silent coordinator is the world's start-up timeout to judge) the vehicle stops w
 where it is for ``failsafe_hold_s`` (simulated seconds), then continues its last plan from
 where it left it (:func:`wisar_msgs_py.liveness.hold_then_continue`), handed to the
 behaviour as an ordinary ``plan`` command.  It stays autonomous for the rest of the run.
+
+Rejoin: a vehicle the coordinator declared lost (stopped, or stuck in a computation) that
+answers again is stepped again by the world from a later step k'; the vehicle picks up
+there, with the commands of step k' - 1 (its re-plan).  A silent world is only reported
+(``world_silent`` in the heartbeat): the vehicle steps only on the world's observations.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from std_msgs.msg import String
 from wisar_coordinator.node import load_context
 from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
-from wisar_msgs_py.liveness import Watchdog, hold_then_continue
+from wisar_msgs_py.liveness import hold_then_continue
 from wisar_msgs_py.mission import Command, Observation
 from wisar_msgs_py.node_common import TeamNode
 
@@ -85,14 +90,24 @@ class VehicleNode(TeamNode):
             self.sub(Path, T.PLAN, self._on_plan, T.QOS_STEP),
             self.sub(Odometry, T.TARGET, self._on_target, T.QOS_STEP),
         ]
-        self.watch = Watchdog([T.COORDINATOR_NODE], s.heartbeat_timeout_s)
+        self.watch = self.watchdog([T.COORDINATOR_NODE])
         self.subscribe_heartbeat(T.COORDINATOR_NODE, self._on_coordinator_heartbeat)
+        self.world_watch = self.watchdog([T.WORLD_NODE])
+        self._state_before_silence = None
+        self.subscribe_heartbeat(T.WORLD_NODE, self._on_world_heartbeat)
         self.get_logger().info(f'{self.name}: {self.role} at {self.spec.start}, '
                                f'{self.spec.speed_mps:g} m/s, radius {self.spec.radius_m:g} m')
 
     # ------------------------------------------------------------------ liveness
     def _on_coordinator_heartbeat(self, name, info):
         self.watch.beat(name)
+
+    def _on_world_heartbeat(self, name, info):
+        if not self.world_watch.beat(name):  # it was silent: it is back
+            self.world_watch.revive(name)
+            if self._state_before_silence is not None:
+                self.state, self._state_before_silence = self._state_before_silence, None
+                self.get_logger().info(f'{self.name}: world beating again')
 
     def _links_ready(self) -> bool:
         return (all(s.get_publisher_count() >= 1 for s in self.subs)
@@ -104,6 +119,12 @@ class VehicleNode(TeamNode):
             self.ready = self._links_ready()
             if self.ready and self.state == 'starting':
                 self.state = 'ready'
+        if self.world_watch.expired() and self.state != 'done':
+            # Nothing to do but say so: a vehicle steps only on the world's observations.
+            self._state_before_silence = self.state
+            self.state = 'world_silent'
+            self.get_logger().warning(f'{self.name}: world silent (heartbeat); holding until '
+                                      f'it beats again')
         if not self.coordinator_lost and self.watch.expired():
             self.coordinator_lost = True
             self.failsafe_pending = True
@@ -122,9 +143,10 @@ class VehicleNode(TeamNode):
             return
         if b.k < self.k or self.name not in b.obs:
             return
-        # The run has started: from now on a silent coordinator is a lost one (before the
-        # first step its silence is the world's start-up timeout to judge).
+        # The run has started: from now on a silent coordinator (or world) is a lost one
+        # (before the first step its silence is the world's start-up timeout to judge).
         self.watch.arm()
+        self.world_watch.arm()
         self.obs[b.k] = b
         self._try_step()
 
@@ -143,6 +165,7 @@ class VehicleNode(TeamNode):
         self.batches[b.k] = b
         self._try_step()
         if b.done:
+            self.state = 'done'  # the search is over: the world's silence is no news
             self._log_stats()
 
     def _log_stats(self):
@@ -203,6 +226,16 @@ class VehicleNode(TeamNode):
         """Run every step whose inputs are complete (in lockstep: at most one)."""
         while not self.finished.done():
             k = self.k
+            if k not in self.obs:
+                later = [kk for kk in self.obs if kk > k]
+                if not later:
+                    return
+                # The world left this vehicle out of steps k .. k' - 1 (it was declared lost
+                # and has rejoined): pick up at k', with the commands of k' - 1.
+                self.k = k = min(later)
+                for kk in [kk for kk in self.batches if kk < k - 1]:
+                    del self.batches[kk]
+                self.get_logger().info(f'{self.name}: back in the team from step {k}')
             if k > self.ctx.n_steps or not self._observation_ready(k):
                 return
             if self.coordinator_lost:

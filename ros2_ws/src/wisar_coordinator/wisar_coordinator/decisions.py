@@ -347,14 +347,17 @@ class Coordinator:
             self._finish(k, t, END_TIME_UP, cmds, ev)
         return cmds, ev
 
-    def vehicle_lost(self, name: str, k: int, t: float) -> tuple[list[Command], list[Event]]:
-        """A vehicle stopped answering: drop it, hand its interception on, re-plan the rest."""
+    def vehicle_lost(self, name: str, k: int, t: float, reason: str = 'heartbeat'
+                     ) -> tuple[list[Command], list[Event]]:
+        """A vehicle stopped answering: drop it, hand its interception on, re-plan the rest.
+        ``reason``: ``heartbeat`` (silent) or ``stalled`` (beating, but its step does not
+        come)."""
         cmds: list[Command] = []
         ev: list[Event] = []
         if self.done or not self.alive.get(name, False):
             return cmds, ev
         self.alive[name] = False
-        ev.append(Event('agent_lost', t, {'vehicle': name}))
+        ev.append(Event('agent_lost', t, {'vehicle': name, 'reason': reason}))
         if name in self.tracks:
             self._abort(self.tracks[name], 'uav_lost', k, t, cmds, ev)
         if name in self.busy:
@@ -362,6 +365,24 @@ class Coordinator:
             if tr is not None:
                 tr.ugv = None
         self._replan_free(k, t, cmds, ev, reason='agent_lost')
+        return cmds, ev
+
+    def vehicle_rejoined(self, name: str, k: int, t: float, position=None
+                         ) -> tuple[list[Command], list[Event]]:
+        """A vehicle declared lost answers again: it is back in the team, at ``position``
+        (its last reported next position, default the last one this coordinator took), and
+        the free vehicles, it among them, are re-planned from step ``k`` as after a loss
+        (``agent_rejoined``, then ``replan`` with reason ``agent_rejoined``).  Whatever it
+        was doing when it was lost was handed on then: it comes back free."""
+        cmds: list[Command] = []
+        ev: list[Event] = []
+        if self.done or name not in self.alive or self.alive[name]:
+            return cmds, ev
+        self.alive[name] = True
+        if position is not None:
+            self.positions[name] = (float(position[0]), float(position[1]))
+        ev.append(Event('agent_rejoined', t, {'vehicle': name}))
+        self._replan_free(k, t, cmds, ev, reason='agent_rejoined')
         return cmds, ev
 
     # ------------------------------------------------------------------ actions

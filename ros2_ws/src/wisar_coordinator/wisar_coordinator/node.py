@@ -12,10 +12,21 @@ dispatch, relay, re-planning on clues and on the loss of a vehicle.
   publishes the events on ``/search/events`` and then the batch of commands of step ``k``
   on ``/search/commands`` (attachments first).  The batch goes out every step, empty or not:
   it is what the world and the vehicles wait for in lockstep.
-* A vehicle whose heartbeat is silent for ``heartbeat_timeout_s`` (steady time) is lost:
+* A vehicle whose heartbeat is silent for ``heartbeat_timeout_s`` (steady time) is lost
+  (reason ``heartbeat``); so is one that beats but whose report of the step under way is
+  ``step_timeout_s`` late (reason ``stalled``: stuck in a computation), counted from the
+  first sign that the step began (a report of it, or the world's heartbeat at it), so
+  that a stalled world or the coordinator's own re-plan never counts.
   ``Coordinator.vehicle_lost`` re-plans the others (and hands a dispatched UGV's target to
   the next one); its commands go out with the current step's batch, whose ``lost`` list
   tells the world to stop waiting for it.
+* A lost vehicle that answers again (its heartbeat is back, ready, not busy, and its last
+  report is in) rejoins at the next step: ``Coordinator.vehicle_rejoined`` re-plans the free
+  vehicles with it, and its name leaves the batch's ``lost`` list (the world steps it again
+  from the next step, at the position carried in the batch).
+* The world's heartbeat is watched too: while it is silent the coordinator says
+  ``world_silent`` in its own heartbeat (it only ever acts on reports, so nothing stale
+  happens) and goes back to ``running`` when the world beats again.
 * Every ``markers_period_s`` of simulated time it publishes the iso-probability curves
   (``/search/iso_curves``, MarkerArray) for RViz.
 """
@@ -35,7 +46,6 @@ from wisar_coordinator.context import MissionContext
 from wisar_coordinator.decisions import Coordinator
 from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
-from wisar_msgs_py.liveness import Watchdog
 from wisar_msgs_py.node_common import TeamNode, run_node
 from wisar_msgs_py.types import Event
 
@@ -129,7 +139,12 @@ class CoordinatorNode(TeamNode):
             self.sub(Odometry, T.vehicle_topic(n, T.SIGHTINGS),
                      lambda m, n=n: self._on_sighting(n, m), T.QOS_STEP)
             for n in self.names]
-        self.watch = Watchdog(self.names, s.heartbeat_timeout_s)
+        self.watch = self.watchdog(self.names)
+        self.world_watch = self.watchdog([T.WORLD_NODE])
+        self._step_began: float | None = None  # steady time step self.k was seen under way
+        self._world_k = -1  # the step the world's heartbeat says it is at
+        self._last_rep: dict[str, tuple] = {}  # vehicle -> (k, next_position), lost ones too
+        self._rejoin: set[str] = set()  # lost vehicles answering again
         for n in self.names:
             self.subscribe_heartbeat(n, self._on_heartbeat)
         # the world's readiness too: the initial batch must not go out before the world's
@@ -141,12 +156,33 @@ class CoordinatorNode(TeamNode):
 
     # ------------------------------------------------------------------ start-up, liveness
     def _on_heartbeat(self, name, info):
-        if self.watch.beat(name) and info['ready']:
-            self.ready_peers.add(name)
+        if self.watch.beat(name):
+            if info['ready']:
+                self.ready_peers.add(name)
+        elif (name in self.lost_names and info['ready'] and not info['busy']
+              and info['state'] not in ('starting', 'done') and info['k'] is not None
+              and self._last_rep.get(name, (-2,))[0] >= info['k']):
+            # a lost vehicle is back, idle, and its latest report (of the step its
+            # heartbeat names) is in: where it is now is known
+            self._rejoin.add(name)
 
     def _on_world_heartbeat(self, name, info):
         if info['ready']:
             self.ready_peers.add(name)
+        if not self.world_watch.beat(name):  # it was silent: it is back
+            self.world_watch.revive(name)
+            if self.started and not self.coord.done:
+                self.state = 'running'
+                self.get_logger().info('world: beating again')
+        if info['k'] is not None:
+            self._world_k = info['k']
+            if self.started and self._step_began is None and self._world_k >= self.k:
+                self._step_began = time.monotonic()
+
+    def on_stall(self, gap_s: float):
+        super().on_stall(gap_s)
+        if self._step_began is not None:  # the coordinator was not listening meanwhile
+            self._step_began = time.monotonic()
 
     def _links_ready(self) -> bool:
         n = len(self.names)
@@ -170,28 +206,54 @@ class CoordinatorNode(TeamNode):
             return
         for name in self.watch.expired():
             self._lose(name)
+        if self.world_watch.expired() and not self.coord.done:
+            self.state = 'world_silent'
+            self.get_logger().warning(
+                f'world: heartbeat silent for more than {self.settings.heartbeat_timeout_s:g} s;'
+                f' holding at step {self.k} until it beats again')
+        if not self.world_watch.alive(T.WORLD_NODE):
+            self._step_began = None  # a stalled world is no vehicle's fault
+        self._check_stalled()
         self._maybe_decide()
+
+    def _check_stalled(self):
+        """Declare lost (reason ``stalled``) the live vehicles that still beat but whose
+        report of the step under way is more than ``step_timeout_s`` late."""
+        began = self._step_began
+        if began is None or self.coord.done:
+            return
+        if time.monotonic() - began <= self.settings.step_timeout_s:
+            return
+        got = self.reports.get(self.k, {})
+        for n in self.names:
+            if self.coord.alive[n] and n not in got and self.watch.alive(n):
+                self.watch.mark_lost(n)
+                self._lose(n, reason='stalled')
 
     def _start(self):
         self.started = True
         self.ready = True
         self.state = 'running'
         self.watch.arm()
+        self.world_watch.arm()
         self._publish_markers(self.ctx.t_start_s)
         self._publish_batch(-1, self.ctx.t_start_s, self.ctx.time_of(0),
                             self.coord.initial_commands())
 
-    def _lose(self, name):
+    def _lose(self, name, reason='heartbeat'):
         if name in self.lost_names or not self.coord.alive.get(name, False):
             return
-        self.get_logger().warning(f'{name} lost: heartbeat silent for more than '
-                                  f'{self.settings.heartbeat_timeout_s:g} s')
+        self.get_logger().warning(
+            f'{name} lost: ' + (f'heartbeat silent for more than '
+                                f'{self.settings.heartbeat_timeout_s:g} s' if reason == 'heartbeat'
+                                else f'beating, but its report of step {self.k} is more than '
+                                     f'{self.settings.step_timeout_s:g} s late (stalled)'))
         # The loss is announced at once: re-planning the rest of the team takes seconds.
         t = self.ctx.time_of(self.k)
-        early = Event('agent_lost', t, {'vehicle': name})
+        early = Event('agent_lost', t, {'vehicle': name, 'reason': reason})
         self.events_pub.publish(C.event_to_string(early))
         with self.busy():  # re-plans the rest of the team
-            cmds, ev = self.coord.vehicle_lost(name, self.k, t)
+            cmds, ev = self.coord.vehicle_lost(name, self.k, t, reason)
         self.lost_names.append(name)
         self.pending_cmds.extend(cmds)
         for e in ev:
@@ -211,9 +273,16 @@ class CoordinatorNode(TeamNode):
             d = C.loads(msg.data, 'report')
             name = C.check_vehicle(d.get('vehicle'), self._known, 'report.vehicle')
             C._counts(d, 'report')
+            k = d.get('k')
+            if isinstance(k, bool) or not isinstance(k, int):
+                raise C.MessageError(f'report.k: must be a whole number, got {k!r}')
+            nxt = C._xy(d.get('next_position'), 'report.next_position')
         except C.MessageError as exc:
             self.warn_throttled('bad_report', f'dropped a report: {exc}')
             return
+        last = self._last_rep.get(name)
+        if last is None or k >= last[0]:  # where each vehicle is, lost ones too (rejoin)
+            self._last_rep[name] = (k, nxt)
         self._waiting.setdefault(name, []).append(d)
         self._take_waiting(name)
 
@@ -221,6 +290,9 @@ class CoordinatorNode(TeamNode):
         queue = self._waiting[name]
         while queue:
             d = queue[0]
+            if d['k'] < self.k:  # late: its step is decided (its attachments may be gone)
+                queue.pop(0)
+                continue
             n_odom, _ = C._counts(d, 'report')
             odoms = self._sight[name].take(d['stamp_ns'], n_odom)
             if odoms is None:
@@ -234,6 +306,8 @@ class CoordinatorNode(TeamNode):
             if r.k < self.k or not self.coord.alive.get(name, False):
                 continue  # late, or from a vehicle already declared lost
             self.reports.setdefault(r.k, {})[name] = r
+            if r.k == self.k and self._step_began is None:
+                self._step_began = time.monotonic()
         self._maybe_decide()
 
     def _maybe_decide(self):
@@ -253,14 +327,18 @@ class CoordinatorNode(TeamNode):
         t0 = time.perf_counter()
         with self.busy():  # a clue re-plans the team
             cmds, ev = self.coord.step(k, t, reports)
+            positions = {r.vehicle: r.next_position for r in reports}
+            for name in sorted(self._rejoin, key=self._order.__getitem__):
+                cmds, ev = self._take_rejoin(name, k, t, cmds, ev, positions)
+            self._rejoin.clear()
         t1 = time.perf_counter()
         self._emit(ev)
         cmds = self.pending_cmds + cmds
         self.pending_cmds = []
         self.reports.pop(k, None)
         self._publish_batch(k, t, self.ctx.time_of(k) + self.ctx.dt_s, cmds,
-                            done=self.coord.done,
-                            positions={r.vehicle: r.next_position for r in reports})
+                            done=self.coord.done, positions=positions)
+        self._step_began = time.monotonic() if self._world_k > k else None
         if t >= self._next_marker_t:
             self._publish_markers(t)
         self.stats['steps'] += 1
@@ -282,6 +360,21 @@ class CoordinatorNode(TeamNode):
                 f'{self.stats["decide_s"]:.2f} s, encoding and publishing '
                 f'{self.stats["publish_s"]:.2f} s of wall time), {self.stats["cpu0"]:.2f} s '
                 f'before it')
+
+    def _take_rejoin(self, name, k, t, cmds, ev, positions):
+        """Step ``k``'s decisions with ``name`` back in the team (see the module
+        docstring): its re-plan, its position for the world, its name off the lost list."""
+        if self.coord.done or name not in self.lost_names:
+            return cmds, ev
+        pos = self._last_rep[name][1]
+        more_cmds, more_ev = self.coord.vehicle_rejoined(name, k, t, position=pos)
+        if not more_ev:
+            return cmds, ev
+        self.lost_names.remove(name)
+        self.watch.revive(name)
+        positions[name] = pos
+        self.get_logger().info(f'{name} rejoined at step {k}')
+        return cmds + more_cmds, ev + more_ev
 
     # ------------------------------------------------------------------ publishing
     def _emit(self, events):

@@ -604,24 +604,33 @@ def string_to_event(msg: String) -> Event:
 
 # ============================================================================ heartbeat
 def heartbeat(name: str, state: str, *, ready: bool, k: int | None = None,
-              hardware_id: str = '') -> DiagnosticStatus:
+              busy: bool = False, hardware_id: str = '') -> DiagnosticStatus:
     """A node's heartbeat: ``level`` OK when ready, WARN otherwise; ``message`` its state
-    (``starting``, ``ready``, ``failsafe_hold`` ...); ``values`` the step it is at."""
+    (``starting``, ``ready``, ``running``, ``failsafe``, ``world_silent``, ``done``);
+    ``values``: ``ready``, ``k`` (the last step it ran) and ``busy`` (inside a long
+    computation: a re-plan, or construction)."""
     msg = DiagnosticStatus()
     msg.level = DiagnosticStatus.OK if ready else DiagnosticStatus.WARN
     msg.name = name
     msg.message = state
     msg.hardware_id = hardware_id or name
     msg.values = [KeyValue(key='ready', value='true' if ready else 'false'),
-                  KeyValue(key='k', value='' if k is None else str(int(k)))]
+                  KeyValue(key='k', value='' if k is None else str(int(k))),
+                  KeyValue(key='busy', value='true' if busy else 'false')]
     return msg
 
 
 def heartbeat_info(msg: DiagnosticStatus) -> dict:
-    vals = {kv.key: kv.value for kv in msg.values}
+    """The fields of a heartbeat; anything malformed reads as not ready, no step, not busy
+    (a heartbeat is never refused: its arrival is what counts)."""
+    vals = {}
+    for kv in msg.values:
+        if isinstance(kv.key, str) and isinstance(kv.value, str):
+            vals[kv.key] = kv.value
     k = vals.get('k', '')
     return {'name': msg.name, 'state': msg.message, 'ready': vals.get('ready') == 'true',
-            'k': int(k) if k.lstrip('-').isdigit() else None}
+            'k': int(k) if k.lstrip('-').isdigit() and len(k) < 19 else None,
+            'busy': vals.get('busy') == 'true'}
 
 
 # ============================================================================ terrain

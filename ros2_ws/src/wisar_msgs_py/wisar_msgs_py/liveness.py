@@ -94,6 +94,12 @@ class Watchdog:
         if name in self._last:
             self.lost.add(name)
 
+    def revive(self, name: str, now: float | None = None) -> None:
+        """A lost peer is back: watched again, silent since ``now``."""
+        if name in self._last:
+            self.lost.discard(name)
+            self._last[name] = self.clock() if now is None else now
+
     def alive(self, name: str) -> bool:
         return name in self._last and name not in self.lost
 

@@ -37,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from wisar_msgs_py import params as P
 from wisar_msgs_py.conversions import heartbeat, heartbeat_info
+from wisar_msgs_py.liveness import Watchdog
 from wisar_msgs_py.scenario import ScenarioError
 from wisar_msgs_py.topics import QOS_HEARTBEAT, heartbeat_topic
 
@@ -68,6 +69,7 @@ class TeamNode(Node):
         self.k_now: int | None = None
         self._warned: dict[str, list] = {}
         self._hb_pub = self.pub(DiagnosticStatus, heartbeat_topic(self.hb_name), QOS_HEARTBEAT)
+        self._watchdogs: list[Watchdog] = []
         self._busy = 1  # construction: released by the first tick (see _tick)
         self._constructing = True
         self._last_tick = time.monotonic()
@@ -94,10 +96,18 @@ class TeamNode(Node):
     def on_stall(self, gap_s: float):
         """The executor did not run for ``gap_s`` (a long callback, or the process was
         stopped): heartbeats that arrived meanwhile are still queued, so the watchdogs must
-        not judge the silence.  Nodes with a watchdog excuse their peers here."""
-        watch = getattr(self, 'watch', None)
-        if watch is not None:
-            watch.excuse()
+        not judge the silence: every watchdog of the node (:meth:`watchdog`) excuses its
+        peers."""
+        for w in self._watchdogs:
+            w.excuse()
+
+    def watchdog(self, names, timeout_s: float | None = None) -> Watchdog:
+        """A heartbeat :class:`~wisar_msgs_py.liveness.Watchdog` of this node (default
+        timeout: the ``heartbeat_timeout_s`` parameter), excused on the node's stalls."""
+        w = Watchdog(list(names), self.settings.heartbeat_timeout_s if timeout_s is None
+                     else timeout_s)
+        self._watchdogs.append(w)
+        return w
 
     def _beat_loop(self):
         period = self.settings.heartbeat_period_s
@@ -105,18 +115,24 @@ class TeamNode(Node):
             if self._busy or time.monotonic() - self._last_tick < STALL_S:
                 try:
                     self._hb_pub.publish(heartbeat(self.hb_name, self.state, ready=self.ready,
-                                                   k=self.k_now))
+                                                   k=self.k_now, busy=self._busy > 0))
                 except Exception:  # the context is shutting down
                     return
 
     @contextlib.contextmanager
     def busy(self):
-        """A section that may keep the executor for long (a re-plan): the heartbeat goes on."""
+        """A section that may keep the executor for long (a re-plan): the heartbeat goes on.
+        A long one is a stall of the executor like any other (:meth:`on_stall`): what came
+        in meanwhile is still queued, so no watchdog may judge the silence it saw."""
+        t0 = time.monotonic()
         self._busy += 1
         try:
             yield
         finally:
             self._busy -= 1
+            took = time.monotonic() - t0
+            if took > 3.0 * self.settings.heartbeat_period_s:
+                self.on_stall(took)
 
     def destroy_node(self):
         self._hb_stop.set()

@@ -23,7 +23,8 @@ import yaml
 
 from wisar_msgs_py.scenario import Scenario, load_scenario
 from wisar_msgs_py.topics import (COORDINATOR_NODE, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S,
-                                  WORLD_NODE, is_vehicle_name, vehicle_namespace)
+                                  STEP_TIMEOUT_S, WORLD_NODE, is_vehicle_name,
+                                  vehicle_namespace)
 
 ROLES = ('world', 'coordinator', 'uav', 'ugv')
 
@@ -67,6 +68,11 @@ PARAMETERS = (
               'How long (s of wall time) the world waits for every node to be ready before '
               'it starts without the missing ones.', roles=('world', 'coordinator'),
               minimum=1.0, maximum=3600.0),
+    ParamSpec('step_timeout_s', float, STEP_TIMEOUT_S,
+              'A live vehicle whose report of the step under way is this late (s of steady '
+              'wall time, counted from the first sign that the step began) while its '
+              'heartbeat goes on is stuck in a computation: the coordinator declares it lost '
+              '(reason stalled).', roles=('coordinator',), minimum=0.5, maximum=3600.0),
     ParamSpec('failsafe_hold_s', float, 10.0,
               'Coordinator lost: hold position this long (s of simulated time), then continue '
               'the last plan.', roles=('uav', 'ugv'), minimum=0.0, maximum=1e5),
@@ -95,6 +101,7 @@ class NodeSettings:
     heartbeat_period_s: float = HEARTBEAT_PERIOD_S
     heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S
     startup_timeout_s: float = 120.0
+    step_timeout_s: float = STEP_TIMEOUT_S
     failsafe_hold_s: float = 10.0
     markers_period_s: float = 60.0
 

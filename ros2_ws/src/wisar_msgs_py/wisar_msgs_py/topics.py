@@ -147,3 +147,7 @@ def compatible(pub: QosSpec, sub: QosSpec) -> bool:
 #: application heartbeat alone (Nav2 bond style).
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_TIMEOUT_S = 1.5
+#: A live vehicle whose report is this late (s of wall time) while it still beats is stuck in
+#: a computation (lost, reason ``stalled``).  Far above any step's own work: a UAV's resume
+#: re-plan takes well under a second.
+STEP_TIMEOUT_S = 20.0

@@ -15,7 +15,8 @@ import numpy as np
 
 #: Every event type on ``/search/events`` and in an engine's event log.
 EVENT_TYPES = ('detection', 'dispatch', 'intercept', 'identified', 'track_lost', 'redetected',
-               'abort', 'replan', 'agent_lost', 'clue', 'found', 'search_end')
+               'abort', 'replan', 'agent_lost', 'agent_rejoined', 'clue', 'found',
+               'search_end')
 
 
 @dataclass(eq=False)

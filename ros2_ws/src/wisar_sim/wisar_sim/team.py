@@ -88,6 +88,9 @@ def parse_args(argv):
                    help='give up after this many seconds of wall time (default: no limit)')
     p.add_argument('--startup-timeout-s', type=float, default=120.0,
                    help='how long the world waits for every node to be ready')
+    p.add_argument('--step-timeout-s', type=float, default=None, metavar='T',
+                   help='a vehicle that still beats but whose report is this late (s of wall '
+                        'time) is stuck and declared lost (default: 20)')
     p.add_argument('--quiet', action='store_true', help='print only the summary')
     a = p.parse_args(argv)
     if a.seed is not None and not 0 <= a.seed <= 2 ** 31 - 1:
@@ -100,6 +103,10 @@ def parse_args(argv):
         raise UsageError(f'--max-wall-s: must not be negative, got {a.max_wall_s!r}')
     if not (math.isfinite(a.startup_timeout_s) and a.startup_timeout_s >= 1):
         raise UsageError(f'--startup-timeout-s: must be at least 1, got {a.startup_timeout_s!r}')
+    if a.step_timeout_s is not None and not (math.isfinite(a.step_timeout_s)
+                                             and 0.5 <= a.step_timeout_s <= 3600):
+        raise UsageError(f'--step-timeout-s: must be between 0.5 and 3600, '
+                         f'got {a.step_timeout_s!r}')
     return a
 
 
@@ -286,7 +293,9 @@ class Supervisor:
         out = {}
         specs = [('world', '', dict(realtime_factor=rtf,
                                     startup_timeout_s=float(self.args.startup_timeout_s))),
-                 ('coordinator', '', dict(startup_timeout_s=float(self.args.startup_timeout_s)))]
+                 ('coordinator', '', dict(startup_timeout_s=float(self.args.startup_timeout_s),
+                                          **({} if self.args.step_timeout_s is None else
+                                             {'step_timeout_s': self.args.step_timeout_s})))]
         specs += [(v.kind, v.name, {}) for v in self.ctx.vehicles]
         for role, vehicle, extra in specs:
             st = NodeSettings(role=role, vehicle=vehicle, **common, **extra)

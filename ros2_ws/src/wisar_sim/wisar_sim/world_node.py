@@ -18,7 +18,9 @@ docs/architecture.md over ROS:
    answer (a vehicle it has no position for stays where it was).
 
 A vehicle is dropped from the step when the coordinator declares it lost (the ``lost`` list
-of its commands) or when the world's own heartbeat watchdog does.  Without a coordinator
+of its commands) and stepped again from the step after the batch whose list no longer
+names it (it rejoined; the batch carries its position); the world's own heartbeat watchdog
+judges the vehicles only once the coordinator is lost.  Without a coordinator
 (its heartbeat silent) the world subscribes to the vehicles' reports itself (latched, so it
 gets the current step's) and goes on with the vehicles alone.  The terrain layers (three
 OccupancyGrids, and the elevation in metres as a 32FC1 Image on ``/world/elevation_m``) are
@@ -41,7 +43,6 @@ from std_msgs.msg import String
 from wisar_coordinator.node import load_context
 from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
-from wisar_msgs_py.liveness import Watchdog
 from wisar_msgs_py.node_common import TeamNode, run_node
 from wisar_sim.world import World
 
@@ -90,7 +91,11 @@ class WorldNode(TeamNode):
         # subscriptions (the reports only once the coordinator is lost)
         self.reports_sub = None
         self.commands_sub = self.sub(String, T.COMMANDS, self._on_commands, T.QOS_STEP)
-        self.watch = Watchdog(self.names + [T.COORDINATOR_NODE], s.heartbeat_timeout_s)
+        # The coordinator decides who is in the team (its batch's lost list); the world
+        # judges the vehicles' heartbeats itself only once the coordinator is lost.
+        self.watch = self.watchdog([T.COORDINATOR_NODE])
+        self.vehicle_watch = self.watchdog(self.names)
+        self._coord_lost_list: set[str] = set()  # the lost list of the last batch
         for n in self.names + [T.COORDINATOR_NODE]:
             self.subscribe_heartbeat(n, self._on_heartbeat)
 
@@ -118,17 +123,18 @@ class WorldNode(TeamNode):
 
     # ------------------------------------------------------------------ liveness
     def _on_heartbeat(self, name, info):
-        if self.watch.beat(name) and info['ready']:
+        watch = self.watch if name == T.COORDINATOR_NODE else self.vehicle_watch
+        if watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
 
     def on_tick(self):
         if self.k < 0:
             self._maybe_start()
             return
-        for name in self.watch.expired():
-            if name == T.COORDINATOR_NODE:
-                self._lose_coordinator('heartbeat silent')
-            elif name not in self.lost:
+        if self.watch.expired():
+            self._lose_coordinator('heartbeat silent')
+        for name in self.vehicle_watch.expired():
+            if name not in self.lost:
                 self.get_logger().warning(f'{name} lost (heartbeat silent)')
                 self._drop(name)
         self._check_step()
@@ -145,6 +151,7 @@ class WorldNode(TeamNode):
             return
         self.coordinator_lost = True
         self.watch.mark_lost(T.COORDINATOR_NODE)
+        self.vehicle_watch.arm()
         self.get_logger().warning(f'coordinator lost ({why}): going on with the vehicles '
                                   f'alone')
         self.reports_sub = self.sub(String, T.REPORTS, self._on_report, T.QOS_REPORTS_SUB)
@@ -169,7 +176,7 @@ class WorldNode(TeamNode):
             for n in missing:
                 if n != T.COORDINATOR_NODE:
                     self.lost.add(n)
-                    self.watch.mark_lost(n)
+                    self.vehicle_watch.mark_lost(n)
             self.state = 'running'
             self.ready = True
             self._start()
@@ -244,10 +251,16 @@ class WorldNode(TeamNode):
         if b.k == self.k and not self.coordinator_lost:
             self.reports = dict(b.positions)
             self.expect.clear()
-        for n in b.lost:
+        lost_now = set(b.lost)
+        for n in lost_now - self._coord_lost_list:
             if n not in self.lost:
                 self._drop(n)
-                self.watch.mark_lost(n)
+                self.vehicle_watch.mark_lost(n)
+        for n in self._coord_lost_list - lost_now:  # rejoined: stepped again from k + 1
+            self.lost.discard(n)
+            self.vehicle_watch.revive(n)
+            self.get_logger().info(f'{n} rejoined')
+        self._coord_lost_list = lost_now
         if b.done:
             self.search_done = True
         if self.k < 0:
