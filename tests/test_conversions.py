@@ -256,12 +256,14 @@ def test_heartbeat_round_trip():
     hb = C.heartbeat('coordinator', 'starting', ready=False, busy=True)
     assert hb.level == hb.WARN and C.heartbeat_info(hb)['k'] is None
     assert C.heartbeat_info(hb)['busy'] is True
-    # a malformed heartbeat reads as not ready, no step, not busy
+    # not a node's heartbeat: refused, naming the field
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-    bad = DiagnosticStatus(name='uav_9', values=[KeyValue(key='k', value='NaN'),
-                                                 KeyValue(key='ready', value='yes')])
-    assert C.heartbeat_info(bad) == {'name': 'uav_9', 'state': '', 'ready': False, 'k': None,
-                                     'busy': False}
+    with pytest.raises(C.MessageError, match=r'heartbeat.name: must be .uav_3., got .uav_9.'):
+        C.heartbeat_info(C.heartbeat('uav_9', 'running', ready=True), 'uav_3')
+    for key, value in (('k', 'NaN'), ('k', '1.5'), ('ready', 'yes'), ('busy', '1')):
+        bad = DiagnosticStatus(name='uav_9', values=[KeyValue(key=key, value=value)])
+        with pytest.raises(C.MessageError, match=f'heartbeat.values.{key}: '):
+            C.heartbeat_info(bad)
 
 
 # ------------------------------------------------------------------------------- terrain, curves

@@ -227,6 +227,13 @@ def test_vehicle_drops_malformed_input_and_goes_on(ctx, nodes, ros_executor):
     _spin(ros_executor, lambda: ugv.ready, 30, 'the UGV to be ready')
     t0 = ctx.t_start_s
     plan = Trajectory([t0, t0 + 100.0], [[0.0, 0.0], [0.0, 1000.0]])
+    # a NaN plan and a plan in another frame, stamped as the real one and ahead of it: both
+    # refused on arrival, so neither takes the real plan's place
+    for bad_plan in (Trajectory([t0, t0 + 100.0], [[0.0, 0.0], [float('nan'), 5.0]]), plan):
+        msg = C.trajectory_to_path(bad_plan, stamp_s=t0)
+        if bad_plan is plan:
+            msg.header.frame_id = 'odom'
+        peer.plans['ugv_1'].publish(msg)
     peer.send_commands(-1, t0, t0, [Command('ugv_1', 0, 'plan', plan=plan)])
     # garbage: bad JSON, NaN, a vehicle that is not in the team, a wrong record type
     bad = ['{"k": ', '{"type": "observations", "stamp_ns": 1, "k": 0, "t": NaN, "obs": {}}',
@@ -240,7 +247,7 @@ def test_vehicle_drops_malformed_input_and_goes_on(ctx, nodes, ros_executor):
     r = _spin(ros_executor, lambda: next((r for r in peer.reports if r['k'] == 0), None), 30,
               'the report of step 0')
     assert r['next_position'] == pytest.approx([0.0, 10.0])
-    assert {'bad_observation', 'bad_commands'} <= set(ugv._warned)
+    assert {'bad_observation', 'bad_commands', 'bad_plan'} <= set(ugv._warned)
 
 
 # ------------------------------------------------------------------------------- the watchdog

@@ -69,9 +69,9 @@ class VehicleNode(TeamNode):
         self.k = 0  # next step to run
         self.obs: dict[int, C.ObservationBatch] = {}  # k -> batch holding this vehicle
         self.batches: dict[int, C.CommandBatch] = {}  # issuing step -> batch (not yet taken)
-        self._det = C.Attachments()
-        self._plans = C.Attachments()
-        self._targets = C.Attachments()
+        self._det = C.Attachments(C.odometry_to_sighting)
+        self._plans = C.Attachments(C.path_to_trajectory)
+        self._targets = C.Attachments(C.odometry_to_sighting)
         self.coordinator_lost = False
         self.failsafe_pending = False
         self.last_report = None
@@ -151,8 +151,8 @@ class VehicleNode(TeamNode):
         self._try_step()
 
     def _on_detection(self, msg):
-        self._det.add(msg)
-        self._try_step()
+        if self.attach(self._det, msg, 'detection'):
+            self._try_step()
 
     def _on_commands(self, msg):
         try:
@@ -178,12 +178,12 @@ class VehicleNode(TeamNode):
             f'{st["cpu0"] or 0.0:.2f} s before it')
 
     def _on_plan(self, msg):
-        self._plans.add(msg)
-        self._try_step()
+        if self.attach(self._plans, msg, 'plan'):
+            self._try_step()
 
     def _on_target(self, msg):
-        self._targets.add(msg)
-        self._try_step()
+        if self.attach(self._targets, msg, 'target'):
+            self._try_step()
 
     # ------------------------------------------------------------------ the step
     def _observation_ready(self, k) -> bool:

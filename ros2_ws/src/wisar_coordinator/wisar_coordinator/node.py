@@ -118,7 +118,7 @@ class CoordinatorNode(TeamNode):
         self.started = False
         self.reports: dict[int, dict] = {}  # k -> vehicle -> Report
         self._waiting: dict[str, list] = {}  # vehicle -> [record dicts waiting for attachments]
-        self._sight = {n: C.Attachments() for n in self.names}
+        self._sight = {n: C.Attachments(C.odometry_to_sighting) for n in self.names}
         self.pending_cmds: list = []
         self.pending_events: list = []
         self.lost_names: list[str] = []
@@ -264,7 +264,8 @@ class CoordinatorNode(TeamNode):
 
     # ------------------------------------------------------------------ reports
     def _on_sighting(self, name, msg):
-        self._sight[name].add(msg)
+        if not self.attach(self._sight[name], msg, 'sighting'):
+            return
         if self._waiting.get(name):
             self._take_waiting(name)
 

@@ -550,12 +550,18 @@ def decode_commands_for(batch: CommandBatch, vehicle: str, odoms: Sequence, path
 
 class Attachments:
     """Attachment messages of one topic, kept by header stamp in arrival order until their
-    record takes them (reliable topics keep one writer's order)."""
+    record takes them (reliable topics keep one writer's order).  ``check``: the decoder of
+    the topic's messages, run on arrival, so that a malformed one (NaN, another frame) is
+    refused there (:meth:`add` raises MessageError) and can never take the place of the
+    record's own attachment."""
 
-    def __init__(self):
+    def __init__(self, check=None):
         self._by: dict[int, list] = {}
+        self._check = check
 
     def add(self, msg) -> int:
+        if self._check is not None:
+            self._check(msg)
         ns = stamp_to_ns(msg.header.stamp)
         self._by.setdefault(ns, []).append(msg)
         return ns
@@ -594,12 +600,24 @@ def event_to_string(ev: Event) -> String:
     return String(data=json.dumps(d, separators=(', ', ': '), allow_nan=False))
 
 
-def string_to_event(msg: String) -> Event:
+def string_to_event(msg: String, known_vehicles=None) -> Event:
+    """An event of ``/search/events`` (MessageError for bad JSON, an unknown type, a time
+    that is not finite, or a ``uav``/``ugv``/``vehicle``/``vehicles`` field naming a vehicle
+    outside ``known_vehicles``)."""
     d = loads(msg.data, 'event')
     try:
-        return Event.from_dict(d)
+        ev = Event.from_dict(d)
     except (KeyError, ValueError, TypeError) as exc:
         raise MessageError(f'event: {exc}') from None
+    for key in ('uav', 'ugv', 'vehicle'):
+        if ev.fields.get(key) is not None:
+            check_vehicle(ev.fields[key], known_vehicles, f'event.{key}')
+    names = ev.fields.get('vehicles', [])
+    if not isinstance(names, list):
+        raise MessageError('event.vehicles: must be a list')
+    for i, n in enumerate(names):
+        check_vehicle(n, known_vehicles, f'event.vehicles[{i}]')
+    return ev
 
 
 # ============================================================================ heartbeat
@@ -620,17 +638,23 @@ def heartbeat(name: str, state: str, *, ready: bool, k: int | None = None,
     return msg
 
 
-def heartbeat_info(msg: DiagnosticStatus) -> dict:
-    """The fields of a heartbeat; anything malformed reads as not ready, no step, not busy
-    (a heartbeat is never refused: its arrival is what counts)."""
-    vals = {}
-    for kv in msg.values:
-        if isinstance(kv.key, str) and isinstance(kv.value, str):
-            vals[kv.key] = kv.value
+def heartbeat_info(msg: DiagnosticStatus, expect_name: str | None = None,
+                   where: str = 'heartbeat') -> dict:
+    """The fields of a heartbeat (MessageError for one that is not a node's heartbeat:
+    another ``name`` than ``expect_name``, a ``ready`` or ``busy`` that is not true/false,
+    a ``k`` that is not a whole number)."""
+    if expect_name is not None and msg.name != expect_name:
+        raise MessageError(f'{where}.name: must be {expect_name!r}, got {msg.name!r}')
+    vals = {kv.key: kv.value for kv in msg.values}
+    for key in ('ready', 'busy'):
+        if vals.get(key, 'false') not in ('true', 'false'):
+            raise MessageError(f'{where}.values.{key}: must be true or false, '
+                               f'got {vals[key]!r}')
     k = vals.get('k', '')
+    if k and not (k.lstrip('-').isdigit() and len(k) < 19):
+        raise MessageError(f'{where}.values.k: must be a whole number, got {k!r}')
     return {'name': msg.name, 'state': msg.message, 'ready': vals.get('ready') == 'true',
-            'k': int(k) if k.lstrip('-').isdigit() and len(k) < 19 else None,
-            'busy': vals.get('busy') == 'true'}
+            'k': int(k) if k else None, 'busy': vals.get('busy') == 'true'}
 
 
 # ============================================================================ terrain

@@ -36,7 +36,7 @@ from rclpy.task import Future
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from wisar_msgs_py import params as P
-from wisar_msgs_py.conversions import heartbeat, heartbeat_info
+from wisar_msgs_py.conversions import MessageError, heartbeat, heartbeat_info
 from wisar_msgs_py.liveness import Watchdog
 from wisar_msgs_py.scenario import ScenarioError
 from wisar_msgs_py.topics import QOS_HEARTBEAT, heartbeat_topic
@@ -144,10 +144,28 @@ class TeamNode(Node):
         """Called on every heartbeat (steady time); the nodes check their watchdogs here."""
 
     def subscribe_heartbeat(self, name: str, callback):
-        """Subscribe to ``name``'s heartbeat; ``callback(info_dict)`` on each."""
+        """Subscribe to ``name``'s heartbeat; ``callback(name, info_dict)`` on each (a
+        malformed one, or one of another name, is dropped with a throttled warning and is
+        no beat)."""
         def cb(msg, name=name):
-            callback(name, heartbeat_info(msg))
+            try:
+                info = heartbeat_info(msg, name, f'{name} heartbeat')
+            except MessageError as exc:
+                self.warn_throttled('bad_heartbeat', f'dropped a heartbeat: {exc}')
+                return
+            callback(name, info)
         return self.sub(DiagnosticStatus, heartbeat_topic(name), cb, QOS_HEARTBEAT)
+
+    def attach(self, store, msg, what: str) -> bool:
+        """Keep an attachment message in ``store`` (a checking
+        :class:`~wisar_msgs_py.conversions.Attachments`); a malformed one is dropped with a
+        throttled warning."""
+        try:
+            store.add(msg)
+        except MessageError as exc:
+            self.warn_throttled(f'bad_{what}', f'dropped a {what}: {exc}')
+            return False
+        return True
 
     # ------------------------------------------------------------------ helpers
     # Publishers and subscriptions are made without rclpy's default event handlers (the

@@ -271,6 +271,7 @@ class Supervisor:
         self.failed_start: Child | None = None
         self.failure: dict | None = None
         self.stopped_with: dict = {}  # node -> the last signal its stop needed
+        self.bad_events = 0  # malformed messages on /search/events, dropped
 
     def log(self, text: str):
         if not self.quiet:
@@ -322,14 +323,18 @@ class Supervisor:
         from rosgraph_msgs.msg import Clock as ClockMsg
         from std_msgs.msg import String
         from wisar_msgs_py import topics as T
-        from wisar_msgs_py.conversions import MessageError, from_stamp, loads
+        from wisar_msgs_py.conversions import MessageError, from_stamp, string_to_event
         node = rclpy.create_node(f'_wisar_team_{os.getpid()}', context=context,
                                  start_parameter_services=False)
+        known = {v.name for v in self.ctx.vehicles}
 
         def on_event(msg):
             try:
-                d = loads(msg.data, 'event')
-            except MessageError:
+                d = string_to_event(msg, known).to_dict()
+            except MessageError as exc:
+                self.bad_events += 1
+                if self.bad_events == 1:
+                    self.log(f'dropped a malformed event ({exc}); the summary counts them')
                 return
             self.events.append(d)
             if d.get('type') == 'search_end' and self.end_event is None:
@@ -493,6 +498,7 @@ class Supervisor:
             'stopped_with': dict(self.stopped_with),
             'run_dir': str(self.run_dir),
             'events': self.events,
+            'bad_events': self.bad_events,
         }
 
     def _finish(self, status: str) -> int:
