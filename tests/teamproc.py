@@ -75,6 +75,8 @@ class Observer:
         self.executor = ros_executor
         self.node = ros_node('team_observer', start_parameter_services=False)
         self.events, self.clock, self.states = [], [], {}
+        self.history: dict = {}
+        self.steps: dict = {}
         self.node.create_subscription(String, T.EVENTS,
                                       lambda m: self.events.append(C.loads(m.data)),
                                       T.QOS_EVENTS.profile())
@@ -85,11 +87,35 @@ class Observer:
         self.T = T
 
     def watch_heartbeat(self, name):
+        """Follow ``name``'s heartbeat: ``states[name]`` its latest state, ``history[name]``
+        every ``(monotonic time, state, k)`` received."""
+        import time
         from diagnostic_msgs.msg import DiagnosticStatus
-        self.node.create_subscription(
-            DiagnosticStatus, self.T.heartbeat_topic(name),
-            lambda m, n=name: self.states.__setitem__(n, self._hb(m)['state']),
-            self.T.QOS_HEARTBEAT.profile())
+        self.history.setdefault(name, [])
+
+        def on_beat(m, n=name):
+            info = self._hb(m)
+            self.states[n] = info['state']
+            self.history[n].append((time.monotonic(), info['state'], info['k']))
+
+        self.node.create_subscription(DiagnosticStatus, self.T.heartbeat_topic(name), on_beat,
+                                      self.T.QOS_HEARTBEAT.profile())
+
+    def watch_steps(self):
+        """Record the step ``k`` of every observation record, report and command batch
+        (``steps[topic]``: a list of ``(monotonic time, k)``)."""
+        import time
+        from std_msgs.msg import String
+        from wisar_msgs_py import conversions as C
+        T = self.T
+        for topic, qos in ((T.OBSERVATIONS, T.QOS_STEP), (T.COMMANDS, T.QOS_STEP),
+                           (T.REPORTS, T.QOS_REPORTS_SUB)):
+            self.steps[topic] = []
+            self.node.create_subscription(
+                String, topic,
+                lambda m, tp=topic: self.steps[tp].append((time.monotonic(),
+                                                           C.loads(m.data)['k'])),
+                qos.profile())
 
     def until(self, predicate, timeout_s, what):
         return rosproc.spin_until(self.executor, predicate, timeout_s, what)

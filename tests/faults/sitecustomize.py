@@ -8,11 +8,16 @@ command line names ``<node>.params.yaml``::
     {"node": "uav_2", "at": "wisar_agents.uav:UavBehaviour.step", "flag": "/tmp/x",
      "action": "hang"}
 
-``at`` is the function to wrap (``module:Class.method``).  The fault fires on the call whose
-first argument after ``self`` is step ``k`` (a step number, or an object with ``.k``), or on
-every call while the file ``flag`` exists.  ``raise`` raises ``RuntimeError('injected
-fault')``; ``hang`` never returns (a computation that is stuck, inside the node's own code,
-while its heartbeat thread goes on).  No production code knows about any of this.
+    {"node": "coordinator", "at": "wisar_coordinator.decisions:default_team_replanner",
+     "action": "delay", "seconds": 5}
+
+``at`` is the function to wrap (``module:function`` or ``module:Class.method``).  The fault
+fires on the call whose first argument after ``self`` is step ``k`` (a step number, or an
+object with ``.k``), on every call while the file ``flag`` exists, or (neither given) on
+every call.  ``raise`` raises ``RuntimeError('injected fault')``; ``hang`` never returns (a
+computation that is stuck, inside the node's own code, while its heartbeat thread goes on);
+``delay`` makes the call ``seconds`` slower (a long computation that does end).  No
+production code knows about any of this.
 """
 
 import json
@@ -25,10 +30,11 @@ def _install(fault):
     import importlib
     import time
     mod_name, qual = fault['at'].split(':')
-    owner_name, attr = qual.rsplit('.', 1)
     owner = importlib.import_module(mod_name)
-    for part in owner_name.split('.'):
+    parts = qual.split('.')
+    for part in parts[:-1]:
         owner = getattr(owner, part)
+    attr = parts[-1]
     original = getattr(owner, attr)
 
     def fires(args):
@@ -37,15 +43,20 @@ def _install(fault):
                 return False
             k = getattr(args[1], 'k', args[1])
             return isinstance(k, int) and k == int(fault['k'])
-        return os.path.exists(fault['flag'])
+        if 'flag' in fault:
+            return os.path.exists(fault['flag'])
+        return True
 
     @functools.wraps(original)
     def wrapper(*args, **kwargs):
         if fires(args):
             if fault['action'] == 'raise':
                 raise RuntimeError('injected fault')
-            while True:
-                time.sleep(0.05)
+            if fault['action'] == 'delay':
+                time.sleep(float(fault['seconds']))
+            else:
+                while True:
+                    time.sleep(0.05)
         return original(*args, **kwargs)
 
     setattr(owner, attr, wrapper)

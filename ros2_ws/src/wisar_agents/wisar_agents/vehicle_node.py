@@ -105,9 +105,10 @@ class VehicleNode(TeamNode):
     def _on_world_heartbeat(self, name, info):
         if not self.world_watch.beat(name):  # it was silent: it is back
             self.world_watch.revive(name)
-            if self._state_before_silence is not None:
-                self.state, self._state_before_silence = self._state_before_silence, None
+            if self.state == 'world_silent':
+                self.state = self._state_before_silence or 'running'
                 self.get_logger().info(f'{self.name}: world beating again')
+            self._state_before_silence = None
 
     def _links_ready(self) -> bool:
         return (all(s.get_publisher_count() >= 1 for s in self.subs)
@@ -290,6 +291,7 @@ class VehicleNode(TeamNode):
         self.ready = True
         if self.state != 'failsafe':
             self.state = 'done' if self.behaviour.mode == 'idle' else 'running'
+        self._state_before_silence = None  # it stepped: the world is back
         for kk in [kk for kk in self.batches if kk < self.k - 1]:
             del self.batches[kk]
         now_ns = C.stamp_ns(rep.t)  # attachments of earlier steps can no longer be used

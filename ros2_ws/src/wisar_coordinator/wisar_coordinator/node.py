@@ -324,6 +324,8 @@ class CoordinatorNode(TeamNode):
     def _decide(self, k, reports):
         if self.stats['cpu0'] is None:
             self.stats['cpu0'] = time.process_time()
+        if self.state == 'world_silent':  # its reports say the world is back
+            self.state = 'running'
         t = self.ctx.time_of(k)
         t0 = time.perf_counter()
         with self.busy():  # a clue re-plans the team
