@@ -40,6 +40,6 @@ pip=("$WISAR_VENV/bin/python" -m pip --disable-pip-version-check -q)
 for pkg in wisar_msgs_py wisar_coordinator wisar_agents wisar_sim; do
   "${pip[@]}" install --no-build-isolation --no-deps -e "$root/ros2_ws/src/$pkg"
 done
-"$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
+"$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, rasterio, pyproj, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
 echo "$want" > "$WISAR_VENV/.wisar-stamp"
 echo "setup.sh: environment ready" >&2

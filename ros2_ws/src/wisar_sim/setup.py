@@ -24,6 +24,7 @@ setup(
             'wisar_compare = wisar_sim.compare:main',
             'wisar_replay = wisar_sim.replay:main',
             'wisar_team = wisar_sim.team:main',
+            'wisar_export = wisar_sim.export:main',
         ],
     },
 )

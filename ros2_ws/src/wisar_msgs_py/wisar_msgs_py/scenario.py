@@ -11,11 +11,17 @@ whose message is one line naming the key and the problem, for example::
 The format is documented in the README (section "Scenario files").  All lengths are metres,
 all times seconds since the target left the last known position (LKP), all angles radians,
 positions ``[x, y]`` in the ENU ``map`` frame.
+
+A *geo-referenced* scenario gives the LKP as ``{lat, lon}`` (WGS84 degrees): the ``map``
+frame's origin is then the LKP, every other position may be written ``[x, y]`` or
+``{lat, lon}``, and the terrain may come from a GeoTIFF (``terrain: {kind: geotiff}``) with
+``trees`` and ``obstacles`` layers (see :mod:`wisar_msgs_py.geo` and docs/geo.md).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import math
 from dataclasses import dataclass, field
 from importlib import resources
@@ -24,8 +30,12 @@ from typing import Any, Mapping
 
 import yaml
 
+from wisar_msgs_py.geo import GeoOrigin
+
 METHODS = ('proposed', 'am1', 'am2')
-TERRAIN_KINDS = ('flat', 'generated', 'file')
+TERRAIN_KINDS = ('flat', 'generated', 'file', 'geotiff')
+#: Default flight altitude of the UAVs above their take-off point (m).
+UAV_ALTITUDE_M = 60.0
 
 
 class ScenarioError(ValueError):
@@ -67,6 +77,8 @@ class VehicleSpec:
     speed_mps: float
     radius_m: float
     start: tuple[float, float]
+    #: UAVs: flight altitude above the take-off point (m), as the exported missions fly it.
+    altitude_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -85,8 +97,23 @@ class TeamSpec:
 
 
 @dataclass(frozen=True)
+class TreesSpec:
+    """Tree cover from a land-cover raster: the classes in ``values`` are under trees."""
+
+    path: str
+    values: tuple[int, ...] = (10,)  # 10: ESA WorldCover's "tree cover"
+
+
+@dataclass(frozen=True)
+class ObstaclesSpec:
+    """Impassable areas from a GeoJSON file of polygons and lines (lon/lat)."""
+
+    path: str
+
+
+@dataclass(frozen=True)
 class TerrainSpec:
-    """How to build the terrain. ``kind`` is flat, generated or file."""
+    """How to build the terrain. ``kind`` is flat, generated, file or geotiff."""
 
     kind: str = 'flat'
     size_m: float = 16000.0  # side of the square map, centred on the LKP
@@ -98,7 +125,13 @@ class TerrainSpec:
     tree_scale_m: float = 250.0  # generated: size of tree stands
     obstacle_count: int = 6  # generated: number of impassable blobs
     obstacle_radius_m: float = 150.0  # generated: typical blob radius
-    path: str | None = None  # file: terrain .npz (with its .yaml metadata beside it)
+    path: str | None = None  # file: terrain .npz (with its .yaml metadata beside it);
+    #                          geotiff: the elevation raster
+    fill_nodata: bool = False  # geotiff: fill nodata holes from the nearest valid cells
+    # Set from the scenario's other keys, not written under terrain:
+    geo: GeoOrigin | None = None  # lkp: {lat, lon}
+    trees: TreesSpec | None = None  # top-level trees:
+    obstacles: ObstaclesSpec | None = None  # top-level obstacles:
 
 
 @dataclass(frozen=True)
@@ -141,6 +174,13 @@ class Scenario:
     clues: tuple[Clue, ...] = ()
     description: str = ''
     source: str = ''  # file it came from, for messages
+    #: When the target left the LKP (UTC), for the absolute times of exports; None: unknown.
+    lkp_utc: datetime.datetime | None = None
+
+    @property
+    def geo(self) -> GeoOrigin | None:
+        """The LKP on the earth when the scenario is geo-referenced (``lkp: {lat, lon}``)."""
+        return self.terrain.geo
 
     def with_ugv_radius(self, radius_m: float) -> 'Scenario':
         """The same scenario with every UGV's detection radius set to ``radius_m``."""
@@ -162,6 +202,7 @@ class _Reader:
 
     def __init__(self, source: str):
         self.source = source
+        self.geo: GeoOrigin | None = None  # set once lkp: {lat, lon} is read
 
     def fail(self, key: str, problem: str):
         raise ScenarioError(f'{self.source}: {key}: {problem}')
@@ -226,10 +267,32 @@ class _Reader:
         return self.point_value(d[name], full)
 
     def point_value(self, v: Any, full: str) -> tuple[float, float]:
+        if isinstance(v, Mapping):
+            if self.geo is None:
+                self.fail(full, 'a {lat, lon} position needs lkp as {lat, lon} too')
+            lat, lon = self.latlon(v, full)
+            x, y = self.geo.projection().to_map(lon, lat)
+            return (float(x), float(y))
         if not isinstance(v, (list, tuple)) or len(v) != 2:
-            self.fail(full, f'must be a list [x, y], got {v!r}')
+            self.fail(full, f'must be a list [x, y] or {{lat, lon}}, got {v!r}'
+                      if self.geo is not None else f'must be a list [x, y], got {v!r}')
         x, y = (self.number_value(c, f'{full}[{i}]') for i, c in enumerate(v))
         return (x, y)
+
+    def latlon(self, v: Mapping, full: str) -> tuple[float, float]:
+        """A ``{lat, lon}`` mapping in WGS84 degrees."""
+        d = self.mapping(v, full, ('lat', 'lon'))
+        return (self.number(d, full, 'lat', minimum=-90.0, maximum=90.0),
+                self.number(d, full, 'lon', minimum=-180.0, maximum=180.0))
+
+    def path(self, d: Mapping, key: str, name: str, base_dir: Path | None) -> str:
+        """A file path, relative ones from the scenario file's folder; it must exist."""
+        p = Path(self.string(d, key, name))
+        if not p.is_absolute() and base_dir is not None:
+            p = base_dir / p
+        if not p.is_file():
+            self.fail(f'{key}.{name}', f'no such file: {p}')
+        return str(p)
 
     def number_list(self, v: Any, full: str, **checks) -> tuple:
         if not isinstance(v, (list, tuple)) or len(v) == 0:
@@ -244,22 +307,24 @@ def _tname(v: Any) -> str:
             int: 'an integer', float: 'a number'}.get(type(v), type(v).__name__)
 
 
-_TOP = ('name', 'description', 'seed', 'time', 'lkp', 'target', 'terrain', 'team', 'method',
-        'sweep', 'curves', 'clues')
-_TIME = ('start_s', 'end_s', 'step_s')
+_TOP = ('name', 'description', 'seed', 'time', 'lkp', 'target', 'terrain', 'trees',
+        'obstacles', 'team', 'method', 'sweep', 'curves', 'clues')
+_TIME = ('start_s', 'end_s', 'step_s', 'lkp_utc')
 _TARGET = ('speed_mean_mps', 'speed_std_mps', 'sigma_theta_rad', 'd_max_m', 'true_count',
            'false_count', 'start')
-_TERRAIN = tuple(f.name for f in dataclasses.fields(TerrainSpec))
+_TERRAIN = tuple(f.name for f in dataclasses.fields(TerrainSpec)
+                 if f.name not in ('geo', 'trees', 'obstacles'))
 _TERRAIN_KEYS = {
     'flat': ('kind', 'size_m', 'resolution_m'),
     'generated': ('kind', 'size_m', 'resolution_m', 'seed', 'relief_m', 'relief_scale_m',
                   'tree_fraction', 'tree_scale_m', 'obstacle_count', 'obstacle_radius_m'),
     'file': ('kind', 'path'),
+    'geotiff': ('kind', 'path', 'size_m', 'resolution_m', 'fill_nodata'),
 }
 _TEAM = ('uavs', 'ugvs')
-_FLEET = ('count', 'speed_mps', 'radius_m', 'start', 'ranges_pct', 'curves_pct', 'per_curve',
-          'vehicles')
-_VEHICLE = ('speed_mps', 'radius_m', 'start')
+_FLEET = ('count', 'speed_mps', 'radius_m', 'start', 'altitude_m', 'ranges_pct', 'curves_pct',
+          'per_curve', 'vehicles')
+_VEHICLE = ('speed_mps', 'radius_m', 'start', 'altitude_m')
 _CURVES = tuple(f.name for f in dataclasses.fields(CurveSpec))
 _CLUE = ('t_s', 'position', 'age_s')
 
@@ -278,8 +343,14 @@ def parse_scenario(data: Any, source: str = 'scenario', base_dir: Path | None = 
     if end_s <= start_s:
         r.fail('time.end_s', f'must be greater than time.start_s ({start_s:g}), got {end_s:g}')
     step_s = r.number(time_d, 'time', 'step_s', 1.0, positive=True, maximum=60.0)
+    lkp_utc = _parse_utc(r, time_d.get('lkp_utc'), 'time.lkp_utc')
 
-    lkp = r.point(top, '', 'lkp', (0.0, 0.0))
+    if isinstance(top.get('lkp'), Mapping):
+        lat, lon = r.latlon(top['lkp'], 'lkp')
+        r.geo = GeoOrigin(lat_deg=lat, lon_deg=lon)
+        lkp = (0.0, 0.0)  # the map frame's origin
+    else:
+        lkp = r.point(top, '', 'lkp', (0.0, 0.0))
 
     if 'target' not in top:
         r.fail('target', 'missing')
@@ -300,6 +371,7 @@ def parse_scenario(data: Any, source: str = 'scenario', base_dir: Path | None = 
     )
 
     terrain = _parse_terrain(r, top.get('terrain', {'kind': 'flat'}), base_dir)
+    terrain = _parse_layers(r, top, terrain, base_dir)
     team = _parse_team(r, top.get('team'), lkp) if 'team' in top else r.fail('team', 'missing')
 
     method = r.string(top, '', 'method', 'proposed', choices=METHODS)
@@ -347,7 +419,65 @@ def parse_scenario(data: Any, source: str = 'scenario', base_dir: Path | None = 
     return Scenario(name=name, seed=seed, start_s=start_s, end_s=end_s, lkp=lkp, target=target,
                     terrain=terrain, team=team, method=method, step_s=step_s,
                     sweep_ugv_radius_m=sweep, curves=curves, clues=tuple(clues),
-                    description=description, source=source)
+                    description=description, source=source, lkp_utc=lkp_utc)
+
+
+def _parse_utc(r: _Reader, v: Any, key: str) -> datetime.datetime | None:
+    """An ISO 8601 time (YAML may already have read it as a timestamp); naive is UTC."""
+    if v is None:
+        return None
+    if isinstance(v, datetime.datetime):
+        t = v
+    elif isinstance(v, str):
+        try:
+            t = datetime.datetime.fromisoformat(v.strip().replace('Z', '+00:00'))
+        except ValueError:
+            r.fail(key, f'must be an ISO 8601 time such as 2024-07-14T09:30:00Z, got {v!r}')
+    else:
+        r.fail(key, f'must be an ISO 8601 time such as 2024-07-14T09:30:00Z, got {_tname(v)}')
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=datetime.timezone.utc)
+    return t.astimezone(datetime.timezone.utc)
+
+
+def _geo_check(r: _Reader, call):
+    """Run a cheap check of a geo-referenced layer; its TerrainError becomes a ScenarioError."""
+    from wisar_msgs_py.terrain import TerrainError
+    try:
+        return call()
+    except TerrainError as exc:
+        raise ScenarioError(f'{r.source}: {exc}') from None
+
+
+def _parse_layers(r: _Reader, top: Mapping, terrain: TerrainSpec,
+                  base_dir: Path | None) -> TerrainSpec:
+    """The geo-referenced layers (``trees``, ``obstacles``) and the geo origin, added to the
+    terrain spec; their files are checked now (cheaply), their cells read with the terrain."""
+    from wisar_msgs_py import geo as G
+
+    trees = obstacles = None
+    for key in ('trees', 'obstacles'):
+        if key in top and r.geo is None:
+            r.fail(key, 'needs lkp as {lat, lon} (a geographic origin for the map frame)')
+    grid = (G.Grid.square(terrain.size_m, terrain.resolution_m)
+            if terrain.kind in ('flat', 'generated', 'geotiff') else None)
+    if 'trees' in top:
+        d = r.mapping(top['trees'], 'trees', ('path', 'values'))
+        path = r.path(d, 'trees', 'path', base_dir)
+        values = (10,)
+        if 'values' in d:
+            values = r.number_list(d['values'], 'trees.values', integer=True)
+        trees = TreesSpec(path=path, values=tuple(int(v) for v in values))
+        if grid is not None:
+            _geo_check(r, lambda: G.check_raster(path, 'trees.path', r.geo, grid))
+    if 'obstacles' in top:
+        d = r.mapping(top['obstacles'], 'obstacles', ('path',))
+        path = r.path(d, 'obstacles', 'path', base_dir)
+        _geo_check(r, lambda: G.load_obstacles(path))
+        obstacles = ObstaclesSpec(path=path)
+    if terrain.kind == 'geotiff':
+        _geo_check(r, lambda: G.check_raster(terrain.path, 'terrain.path', r.geo, grid))
+    return dataclasses.replace(terrain, geo=r.geo, trees=trees, obstacles=obstacles)
 
 
 def _parse_terrain(r: _Reader, value: Any, base_dir: Path | None) -> TerrainSpec:
@@ -358,6 +488,9 @@ def _parse_terrain(r: _Reader, value: Any, base_dir: Path | None) -> TerrainSpec
             r.fail(f'terrain.{k}', f'unknown key for kind {kind} '
                                    f'(allowed: {", ".join(_TERRAIN_KEYS[kind])})')
     dflt = TerrainSpec()
+    if kind == 'geotiff' and r.geo is None:
+        r.fail('terrain.kind', 'geotiff needs lkp as {lat, lon} (a geographic origin for the '
+                               'map frame)')
     if kind == 'file':
         path = r.string(d, 'terrain', 'path')
         p = Path(path)
@@ -375,6 +508,12 @@ def _parse_terrain(r: _Reader, value: Any, base_dir: Path | None) -> TerrainSpec
     if spec['size_m'] / spec['resolution_m'] > 4000:
         r.fail('terrain.resolution_m', f'too fine for size_m {spec["size_m"]:g} '
                                        f'(at most 4000 cells a side)')
+    if kind == 'geotiff':
+        spec['path'] = r.path(d, 'terrain', 'path', base_dir)
+        fill = d.get('fill_nodata', False)
+        if not isinstance(fill, bool):
+            r.fail('terrain.fill_nodata', f'must be true or false, got {fill!r}')
+        spec['fill_nodata'] = fill
     if kind == 'generated':
         spec.update(
             seed=r.number(d, 'terrain', 'seed', None, integer=True, nonneg=True),
@@ -488,8 +627,17 @@ def _parse_fleet(r: _Reader, value: Any, key: str, kind: str, lkp) -> tuple[tupl
         radius = r.number(src, where, 'radius_m', positive=True)
         src, where = pick('start', None)
         start = r.point(src, where, 'start', lkp)
+        src, where = pick('altitude_m', None)
+        altitude = None
+        if kind == 'ugv':
+            if 'altitude_m' in src:
+                r.fail(f'{where}.altitude_m', 'belongs under team.uavs')
+        else:
+            altitude = r.number(src, where, 'altitude_m', UAV_ALTITUDE_M, positive=True,
+                                maximum=10000.0)
         out.append(VehicleSpec(name=f'{kind}_{i + 1}', kind=kind, index=i + 1,
-                               speed_mps=speed, radius_m=radius, start=start))
+                               speed_mps=speed, radius_m=radius, start=start,
+                               altitude_m=altitude))
     return tuple(out), extra
 
 
@@ -506,7 +654,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         res = resources.files('wisar_msgs_py') / 'data' / f'{s}.yaml'
         text = res.read_text()
         source = f'{s}.yaml'
-        base = None
+        base = Path(str(res)).parent  # the package's data folder, for relative paths
     else:
         p = Path(s)
         if not p.is_file():

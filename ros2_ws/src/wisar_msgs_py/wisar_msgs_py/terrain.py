@@ -326,12 +326,24 @@ def generate_terrain(spec, rng: np.random.Generator, centre_xy=(0.0, 0.0)) -> Te
 
 
 def terrain_from_spec(spec, seed: int, centre_xy=(0.0, 0.0)) -> Terrain:
-    """Build the terrain a scenario describes (``spec``: a ``TerrainSpec``)."""
+    """Build the terrain a scenario describes (``spec``: a ``TerrainSpec``).
+
+    A geo-referenced scenario's ``trees`` and ``obstacles`` layers (``spec.trees``,
+    ``spec.obstacles``) are read onto the grid of whichever kind built it
+    (:func:`wisar_msgs_py.geo.apply_layers`)."""
     if spec.kind == 'flat':
-        return Terrain.flat(spec.size_m, spec.resolution_m, centre_xy)
-    if spec.kind == 'generated':
+        terrain = Terrain.flat(spec.size_m, spec.resolution_m, centre_xy)
+    elif spec.kind == 'generated':
         tseed = spec.seed if spec.seed is not None else seed
-        return generate_terrain(spec, np.random.default_rng(tseed), centre_xy)
-    if spec.kind == 'file':
-        return Terrain.load(spec.path)
-    raise TerrainError(f'terrain.kind: unknown kind {spec.kind!r}')
+        terrain = generate_terrain(spec, np.random.default_rng(tseed), centre_xy)
+    elif spec.kind == 'file':
+        terrain = Terrain.load(spec.path)
+    elif spec.kind == 'geotiff':
+        from wisar_msgs_py.geo import geotiff_terrain
+        terrain = geotiff_terrain(spec)
+    else:
+        raise TerrainError(f'terrain.kind: unknown kind {spec.kind!r}')
+    if getattr(spec, 'trees', None) is not None or getattr(spec, 'obstacles', None) is not None:
+        from wisar_msgs_py.geo import apply_layers
+        terrain = apply_layers(terrain, spec)
+    return terrain
