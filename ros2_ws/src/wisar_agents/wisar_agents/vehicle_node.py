@@ -26,6 +26,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import String
 
 from wisar_coordinator.node import load_context
@@ -77,6 +78,12 @@ class VehicleNode(TeamNode):
         self.sight_pub = self.pub(Odometry, T.SIGHTINGS, T.QOS_STEP)
         self.pose_pub = self.pub(PoseStamped, T.POSE, T.QOS_POSE)
         self.path_pub = self.pub(Path, T.PATH, T.QOS_PATH)
+        self.fixer = None  # geo-referenced scenarios: the vehicle on the earth, beside its pose
+        if ctx.scenario.geo is not None:
+            self.fixer = C.GeoFixer(ctx.scenario.geo, T.vehicle_frame(self.name),
+                                    terrain=ctx.terrain, altitude_m=self.spec.altitude_m,
+                                    home_xy=self.spec.start)
+            self.fix_pub = self.pub(NavSatFix, T.FIX, T.QOS_FIX)
         self.subs = [
             self.sub(String, T.OBSERVATIONS, self._on_observation, T.QOS_STEP),
             self.sub(Odometry, T.DETECTIONS, self._on_detection, T.QOS_STEP),
@@ -240,6 +247,8 @@ class VehicleNode(TeamNode):
         self.report_pub.publish(enc.to_string())
         hd = C.heading(rep.position, rep.next_position)
         self.pose_pub.publish(C.pose_stamped(rep.position, rep.t, heading_rad=hd))
+        if self.fixer is not None:
+            self.fix_pub.publish(self.fixer.fix(rep.position, rep.t))
         plan = self.behaviour.plan
         if plan is not None and (plan is not self._path_plan
                                  or rep.t - self._path_t >= PATH_REFRESH_S):

@@ -11,6 +11,8 @@ Everything that crosses a process boundary in a ROS run is converted here, and n
 * :class:`~wisar_msgs_py.terrain.Terrain` -> ``nav_msgs/OccupancyGrid`` layers;
 * :class:`~wisar_coordinator.curves.IsoCurves` -> ``visualization_msgs/MarkerArray``;
 * :class:`~wisar_msgs_py.types.Event` <-> ``std_msgs/String`` (one JSON object);
+* ``map``-frame positions of a geo-referenced scenario <-> ``sensor_msgs/NavSatFix``
+  (:class:`GeoFixer`);
 * the step records (:class:`~wisar_msgs_py.mission.Observation`, ``Command``, ``Report``)
   <-> a *record* (``std_msgs/String`` JSON: the plain fields) plus *attachments*: every
   sighting or identification as a ``nav_msgs/Odometry`` and every plan as a ``nav_msgs/Path``,
@@ -38,6 +40,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from sensor_msgs.msg import NavSatFix, NavSatStatus
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -724,3 +727,60 @@ def curves_to_markers(curves, t_s: float, percentiles: Sequence[float], *,
         markers.append(m)
     out.markers = markers
     return out
+
+
+# ============================================================================ the earth
+class GeoFixer:
+    """``sensor_msgs/NavSatFix`` of ``map``-frame positions of a geo-referenced scenario.
+
+    ``origin``: the scenario's :class:`~wisar_msgs_py.geo.GeoOrigin`; ``terrain``: its
+    terrain (for the altitude; None: flat at 0 m); ``altitude_m``: a UAV's flight altitude
+    above ``home_xy`` (its take-off point), None for a ground vehicle, whose altitude is the
+    ground's.  The altitude is in the elevation raster's vertical datum (usually mean sea
+    level), not above the WGS84 ellipsoid as NavSatFix asks: the difference, the geoid
+    height, is tens of metres and map displays do not use it.  The status is a GPS fix and
+    the covariance unknown (a simulated vehicle knows its position exactly)."""
+
+    def __init__(self, origin, frame_id: str, *, terrain=None, altitude_m=None,
+                 home_xy=(0.0, 0.0)):
+        self.proj = origin.projection()
+        self.frame_id = frame_id
+        self.terrain = terrain
+        self.altitude_m = altitude_m
+        self.home_ground_m = self._ground(home_xy)
+
+    def _ground(self, xy) -> float:
+        return 0.0 if self.terrain is None else float(self.terrain.elevation(np.asarray(xy)))
+
+    def fix(self, xy, t_s: float) -> NavSatFix:
+        x, y = _xy(xy, 'position')
+        lon, lat = self.proj.to_lonlat(x, y)
+        alt = (self._ground((x, y)) if self.altitude_m is None
+               else self.home_ground_m + float(self.altitude_m))
+        msg = NavSatFix()
+        msg.header.stamp = to_stamp(t_s)
+        msg.header.frame_id = self.frame_id
+        msg.status.status = NavSatStatus.STATUS_FIX
+        msg.status.service = NavSatStatus.SERVICE_GPS
+        msg.latitude = float(lat)
+        msg.longitude = float(lon)
+        msg.altitude = alt
+        msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+        return msg
+
+    def position(self, msg: NavSatFix, where: str = 'fix') -> tuple[float, float]:
+        """The ``map``-frame position of a NavSatFix (validated)."""
+        lat = _finite(msg.latitude, f'{where}.latitude')
+        lon = _finite(msg.longitude, f'{where}.longitude')
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise MessageError(f'{where}: ({lat:g}, {lon:g}) is not a latitude/longitude')
+        if msg.status.status < NavSatStatus.STATUS_FIX:
+            raise MessageError(f'{where}.status: no fix ({msg.status.status})')
+        x, y = self.proj.to_map(lon, lat)
+        return float(x), float(y)
+
+
+def origin_fix(origin, terrain=None, *, stamp_s: float = 0.0) -> NavSatFix:
+    """The ``map`` frame's origin (the LKP) as a NavSatFix in the ``map`` frame, at the
+    ground's elevation there."""
+    return GeoFixer(origin, FRAME_MAP, terrain=terrain).fix((0.0, 0.0), stamp_s)

@@ -184,7 +184,7 @@ def _window(src, key: str, proj: LocalProjection, grid: Grid):
     tr = proj.transformer_to(src.crs.to_wkt())
     inv = ~src.transform
     lx, ly = tr.transform(0.0, 0.0)
-    c0, r0 = inv * (float(lx), float(ly))
+    c0, r0 = inv @ (float(lx), float(ly))
     if not (0 <= c0 < src.width and 0 <= r0 < src.height):
         raise TerrainError(f'{key}: the LKP ({proj.lat_deg:g}, {proj.lon_deg:g}) lies '
                            f'outside {src.name}')
@@ -229,7 +229,7 @@ def _read(src, key, proj, grid, resampling):
 
     win, (h, w) = _window(src, key, proj, grid)
     arr = src.read(1, window=win, out_shape=(h, w), resampling=resampling, masked=True)
-    t = src.window_transform(win) * Affine.scale(win.width / w, win.height / h)
+    t = src.window_transform(win) @ Affine.scale(win.width / w, win.height / h)
     return arr, t
 
 
@@ -242,7 +242,7 @@ def _warp(arr, src_transform, src_crs, proj, grid, resampling):
     reproject(source=np.ascontiguousarray(arr, dtype=np.float64), destination=dst,
               src_transform=src_transform, src_crs=src_crs, src_nodata=np.nan,
               dst_transform=grid.north_up_transform(), dst_crs=CRS.from_wkt(proj.crs.to_wkt()),
-              dst_nodata=np.nan, resampling=resampling)
+              dst_nodata=np.nan, resampling=resampling, tolerance=0.0)
     return dst[::-1].copy()
 
 

@@ -17,6 +17,11 @@ from dataclasses import dataclass
 #: Fixed frame of every position (ENU metres, LKP at the origin by default).
 FRAME_MAP = 'map'
 
+
+def vehicle_frame(name: str) -> str:
+    """A vehicle's body frame (the frame of its NavSatFix): ``uav_1/base_link``."""
+    return f'{name}/base_link'
+
 # ------------------------------------------------------------------------------- nodes
 WORLD_NODE = 'world'
 COORDINATOR_NODE = 'coordinator'
@@ -29,6 +34,9 @@ CLOCK = '/clock'
 OBSTACLES = '/world/obstacles'
 TREE_COVER = '/world/tree_cover'
 ELEVATION = '/world/elevation'
+#: The ``map`` frame's origin (the LKP) on the earth, when the scenario is geo-referenced
+#: (sensor_msgs/NavSatFix, latched).
+ORIGIN = '/world/origin'
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
 TARGETS = '/world/targets'
 #: Step records (std_msgs/String, one JSON object each).
@@ -49,8 +57,11 @@ DETECTIONS = 'detections'  # world -> vehicle: what the sensor saw (nav_msgs/Odo
 SIGHTINGS = 'sightings'  # vehicle -> coordinator: targets in its report (nav_msgs/Odometry)
 PLAN = 'plan'  # coordinator -> vehicle: a commanded plan (nav_msgs/Path)
 TARGET = 'target'  # coordinator -> vehicle: a commanded target estimate (nav_msgs/Odometry)
+#: The vehicle on the earth beside its pose, when the scenario is geo-referenced
+#: (sensor_msgs/NavSatFix, for map displays such as Foxglove's Map panel).
+FIX = 'fix'
 
-VEHICLE_TOPICS = (POSE, PATH, HEARTBEAT, DETECTIONS, SIGHTINGS, PLAN, TARGET)
+VEHICLE_TOPICS = (POSE, PATH, HEARTBEAT, DETECTIONS, SIGHTINGS, PLAN, TARGET, FIX)
 
 _VEHICLE_RE = re.compile(r'^(uav|ugv)_([1-9][0-9]*)$')
 
@@ -116,6 +127,10 @@ QOS_REPORTS_PUB = QosSpec(1, latched=True)
 QOS_REPORTS_SUB = QosSpec(100, latched=True)
 #: Pose streams and displays (RELIABLE, depth 10).
 QOS_POSE = QosSpec(10)
+#: Geo fixes of the vehicles: a pose stream.
+QOS_FIX = QOS_POSE
+#: The map frame's origin: latched, like the maps.
+QOS_ORIGIN = QOS_LATCHED
 #: The remaining plan of a vehicle: latched, so a display that starts late shows it.
 QOS_PATH = QosSpec(1, latched=True)
 #: Events: reliable and latched with a long history, so that a monitor or the supervisor

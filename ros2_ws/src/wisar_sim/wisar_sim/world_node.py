@@ -34,6 +34,7 @@ import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import OccupancyGrid, Odometry
+from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import String
 
 from wisar_coordinator.node import load_context
@@ -91,6 +92,10 @@ class WorldNode(TeamNode):
             self.subscribe_heartbeat(n, self._on_heartbeat)
 
         self._publish_terrain()
+        if ctx.scenario.geo is not None:  # the map frame on the earth, latched
+            self.origin_pub = self.pub(NavSatFix, T.ORIGIN, T.QOS_ORIGIN)
+            self.origin_pub.publish(C.origin_fix(ctx.scenario.geo, ctx.terrain,
+                                                 stamp_s=ctx.t_start_s))
         self._t_created = time.monotonic()
         self._pace_timer = None
         if not s.lockstep:
