@@ -46,7 +46,8 @@ def edit(path, value, doc=None):
 
 
 def test_shipped_scenarios_load_and_match_the_paper():
-    assert scenario_names() == ['example1', 'example2', 'example3', 'table1', 'table3']
+    assert scenario_names() == ['example1', 'example2', 'example3', 'geo_example', 'table1',
+                                'table3']
     for name in scenario_names():
         sc = load_scenario(name)
         assert sc.name == name and sc.start_s < sc.end_s
