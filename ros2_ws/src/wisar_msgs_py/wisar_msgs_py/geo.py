@@ -127,8 +127,9 @@ class Grid:
     @classmethod
     def square(cls, size_m: float, resolution_m: float) -> 'Grid':
         """The square grid centred on the LKP that ``terrain.size_m`` describes (the same
-        cells as :meth:`Terrain.flat`)."""
-        return cls.of(Terrain.flat(size_m, resolution_m))
+        cells as :meth:`Terrain.flat`); nothing is allocated."""
+        origin, n = Terrain.square_grid(size_m, resolution_m)
+        return cls(origin, float(resolution_m), (n, n))
 
     def north_up_transform(self):
         """The rasterio affine transform of the grid written north row first."""

@@ -199,14 +199,20 @@ class Terrain:
         return np.where(self.traversable(xy), f, 0.0)
 
     # ---------------------------------------------------------------- construction and files
+    @staticmethod
+    def square_grid(size_m: float, resolution_m: float, centre_xy=(0.0, 0.0)):
+        """``(origin_xy, n)`` of the ``n x n`` grid of side about ``size_m`` centred on
+        ``centre_xy`` that the flat, generated and geotiff kinds use."""
+        n = max(1, int(round(size_m / resolution_m)))
+        half = n * resolution_m / 2
+        return (centre_xy[0] - half, centre_xy[1] - half), n
+
     @classmethod
     def flat(cls, size_m: float = 16000.0, resolution_m: float = 20.0,
              centre_xy=(0.0, 0.0)) -> 'Terrain':
-        n = max(1, int(round(size_m / resolution_m)))
-        half = n * resolution_m / 2
+        origin, n = cls.square_grid(size_m, resolution_m, centre_xy)
         z = np.zeros((n, n))
-        return cls((centre_xy[0] - half, centre_xy[1] - half), resolution_m, z,
-                   np.zeros((n, n), bool), np.zeros((n, n), bool))
+        return cls(origin, resolution_m, z, np.zeros((n, n), bool), np.zeros((n, n), bool))
 
     def save(self, path) -> Path:
         """Write ``path`` (.npz arrays) and its metadata beside it (same stem, .yaml)."""
@@ -249,6 +255,18 @@ class Terrain:
             raise TerrainError(f'{meta_p}: resolution_m: must be a positive number, '
                                f'got {res!r}')
         try:
+            shapes = _npz_shapes(npz)
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            raise TerrainError(f'{npz}: not a terrain array file '
+                               f'({exc.__class__.__name__})') from None
+        from wisar_msgs_py.scenario import LIMITS
+        for name, shp in shapes.items():
+            cells = int(np.prod(shp)) if shp else 1
+            if cells > LIMITS.grid_cells or any(n > LIMITS.grid_side_cells for n in shp):
+                raise TerrainError(f'terrain.path: {npz.name}: {name} has {" x ".join(map(str, shp))} '
+                                   f'cells, more than the limit of {LIMITS.grid_cells:,} '
+                                   f'({LIMITS.grid_side_cells:,} a side)')
+        try:
             with np.load(npz) as data:
                 arrays = {k: data[k] for k in ('elevation_m', 'trees', 'obstacles')}
         except KeyError as exc:
@@ -261,6 +279,22 @@ class Terrain:
             raise TerrainError(f'{meta_p}: shape: {list(shape)} differs from the arrays '
                                f'{list(arrays["elevation_m"].shape)}')
         return cls((float(o[0]), float(o[1])), float(res), **arrays)
+
+
+def _npz_shapes(npz) -> dict:
+    """The shape of every array of an ``.npz`` file, read from the headers alone (nothing is
+    loaded, so an oversized file is refused before it costs memory)."""
+    out = {}
+    with zipfile.ZipFile(npz) as z:
+        for info in z.infolist():
+            if not info.filename.endswith('.npy'):
+                continue
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0)
+                out[info.filename[:-4]] = tuple(read(f)[0])
+    return out
 
 
 def generate_terrain(spec, rng: np.random.Generator, centre_xy=(0.0, 0.0)) -> Terrain:

@@ -37,6 +37,8 @@ ELEVATION = '/world/elevation'
 #: The ``map`` frame's origin (the LKP) on the earth, when the scenario is geo-referenced
 #: (sensor_msgs/NavSatFix, latched).
 ORIGIN = '/world/origin'
+#: The elevation in metres (sensor_msgs/Image, 32FC1, the cells of the grids above; latched).
+ELEVATION_M = '/world/elevation_m'
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
 TARGETS = '/world/targets'
 #: Step records (std_msgs/String, one JSON object each).
