@@ -110,7 +110,7 @@ BAD = [
     # (what, document, key named, words of the problem)
     ('unknown top key', edit('colour', 'red'), 'colour', 'unknown key'),
     ('unknown nested key', edit('target.speed_mps', 1.0), 'target.speed_mps', 'unknown key'),
-    ('unknown fleet key', edit('team.uavs.altitude_m', 80), 'team.uavs.altitude_m',
+    ('unknown fleet key', edit('team.uavs.battery_wh', 80), 'team.uavs.battery_wh',
      'unknown key'),
     ('key of another terrain kind', edit('terrain.tree_fraction', 0.2),
      'terrain.tree_fraction', 'unknown key for kind flat'),
