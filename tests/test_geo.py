@@ -372,3 +372,26 @@ def test_shipped_example_is_reproduced_by_its_script(tmp_path):
     tr = _terrain(sc)
     assert sc.geo.lat_deg == 47.25 and tr.has_trees and tr.has_obstacles
     assert 600 < tr.elevation_m.min() < tr.elevation_m.max() < 1400
+
+
+@pytest.mark.parametrize('tool', ['replay', 'compare', 'plan', 'isoprob'])
+def test_every_tool_refuses_bad_cells_with_one_line(tmp_path, capsys, tool):
+    """Nodata inside the window is found when the cells are read: each tool still refuses
+    it with exit 2 and one line naming terrain.path."""
+    from wisar_coordinator import isoprob_cli, plan_cli
+    from wisar_sim import compare, replay
+
+    def z(e, n):
+        out = 400.0 + 0 * e
+        out[(np.abs(e) < 200) & (np.abs(n - 900) < 200)] = -9999.0
+        return out
+    F.utm_raster(tmp_path / 'dem.tif', z, nodata=-9999.0)
+    p = str(F.scenario(tmp_path))
+    out = str(tmp_path / 'out')
+    main, args = {'replay': (replay.main, ['--scenario', p, '--out', out]),
+                  'compare': (compare.main, ['--scenario', p, '--out', out, '--targets', '10']),
+                  'plan': (plan_cli.main, ['--scenario', p]),
+                  'isoprob': (isoprob_cli.main, ['--scenario', p])}[tool]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'terrain.path: ' in err[0] and 'fall on nodata' in err[0], err

@@ -445,6 +445,15 @@ def geotiff_terrain(spec) -> Terrain:
                    np.zeros(grid.shape, bool))
 
 
+def check_layers(scenario) -> None:
+    """Read a geo-referenced scenario's layers once, so that a tool which builds its
+    terrain later (in worker processes) refuses bad cells up front with the same one-line
+    :class:`TerrainError`; nothing for a scenario without a geographic origin."""
+    if scenario.geo is not None:
+        from wisar_msgs_py.terrain import terrain_from_spec
+        terrain_from_spec(scenario.terrain, scenario.seed, centre_xy=scenario.lkp)
+
+
 def apply_layers(terrain: Terrain, spec) -> Terrain:
     """``terrain`` with the spec's geo-referenced layers: tree cover from ``spec.trees``
     (replacing the terrain's own) and obstacles from ``spec.obstacles`` (added to its

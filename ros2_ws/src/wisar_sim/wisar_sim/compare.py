@@ -130,6 +130,12 @@ def _load(scenario_arg: str):
         raise UsageError(str(exc).splitlines()[0]) from None
     except OSError as exc:
         raise UsageError(f'--scenario: cannot read {scenario_arg}: {exc.strerror}') from None
+    from wisar_msgs_py.geo import check_layers
+    from wisar_msgs_py.terrain import TerrainError
+    try:
+        check_layers(sc)
+    except TerrainError as exc:
+        raise UsageError(f'{sc.source}: {exc}') from None
     p = Path(scenario_arg)
     if scenario_arg in scenario_names() and not p.exists():
         source = scenario_arg

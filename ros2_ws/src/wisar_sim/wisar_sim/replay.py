@@ -215,6 +215,12 @@ def load(scenario_arg: str, method: str | None = None):
         raise UsageError(str(exc).splitlines()[0]) from None
     except OSError as exc:
         raise UsageError(f'--scenario: cannot read {scenario_arg}: {exc.strerror}') from None
+    from wisar_msgs_py.geo import check_layers
+    from wisar_msgs_py.terrain import TerrainError
+    try:
+        check_layers(sc)
+    except TerrainError as exc:
+        raise UsageError(f'{sc.source}: {exc}') from None
     if method is not None and method not in available_methods():
         raise UsageError(f'--method: unknown method {method!r} '
                          f'(known: {", ".join(available_methods())})')
