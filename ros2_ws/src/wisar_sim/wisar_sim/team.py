@@ -88,6 +88,9 @@ def parse_args(argv):
                    help='give up after this many seconds of wall time (default: no limit)')
     p.add_argument('--startup-timeout-s', type=float, default=120.0,
                    help='how long the world waits for every node to be ready')
+    p.add_argument('--step-timeout-s', type=float, default=None, metavar='T',
+                   help='a vehicle that still beats but whose report is this late (s of wall '
+                        'time) is stuck and declared lost (default: 20)')
     p.add_argument('--quiet', action='store_true', help='print only the summary')
     a = p.parse_args(argv)
     if a.seed is not None and not 0 <= a.seed <= 2 ** 31 - 1:
@@ -100,6 +103,10 @@ def parse_args(argv):
         raise UsageError(f'--max-wall-s: must not be negative, got {a.max_wall_s!r}')
     if not (math.isfinite(a.startup_timeout_s) and a.startup_timeout_s >= 1):
         raise UsageError(f'--startup-timeout-s: must be at least 1, got {a.startup_timeout_s!r}')
+    if a.step_timeout_s is not None and not (math.isfinite(a.step_timeout_s)
+                                             and 0.5 <= a.step_timeout_s <= 3600):
+        raise UsageError(f'--step-timeout-s: must be between 0.5 and 3600, '
+                         f'got {a.step_timeout_s!r}')
     return a
 
 
@@ -264,6 +271,7 @@ class Supervisor:
         self.failed_start: Child | None = None
         self.failure: dict | None = None
         self.stopped_with: dict = {}  # node -> the last signal its stop needed
+        self.bad_events = 0  # malformed messages on /search/events, dropped
 
     def log(self, text: str):
         if not self.quiet:
@@ -286,7 +294,9 @@ class Supervisor:
         out = {}
         specs = [('world', '', dict(realtime_factor=rtf,
                                     startup_timeout_s=float(self.args.startup_timeout_s))),
-                 ('coordinator', '', dict(startup_timeout_s=float(self.args.startup_timeout_s)))]
+                 ('coordinator', '', dict(startup_timeout_s=float(self.args.startup_timeout_s),
+                                          **({} if self.args.step_timeout_s is None else
+                                             {'step_timeout_s': self.args.step_timeout_s})))]
         specs += [(v.kind, v.name, {}) for v in self.ctx.vehicles]
         for role, vehicle, extra in specs:
             st = NodeSettings(role=role, vehicle=vehicle, **common, **extra)
@@ -313,14 +323,18 @@ class Supervisor:
         from rosgraph_msgs.msg import Clock as ClockMsg
         from std_msgs.msg import String
         from wisar_msgs_py import topics as T
-        from wisar_msgs_py.conversions import MessageError, from_stamp, loads
+        from wisar_msgs_py.conversions import MessageError, from_stamp, string_to_event
         node = rclpy.create_node(f'_wisar_team_{os.getpid()}', context=context,
                                  start_parameter_services=False)
+        known = {v.name for v in self.ctx.vehicles}
 
         def on_event(msg):
             try:
-                d = loads(msg.data, 'event')
-            except MessageError:
+                d = string_to_event(msg, known).to_dict()
+            except MessageError as exc:
+                self.bad_events += 1
+                if self.bad_events == 1:
+                    self.log(f'dropped a malformed event ({exc}); the summary counts them')
                 return
             self.events.append(d)
             if d.get('type') == 'search_end' and self.end_event is None:
@@ -484,6 +498,7 @@ class Supervisor:
             'stopped_with': dict(self.stopped_with),
             'run_dir': str(self.run_dir),
             'events': self.events,
+            'bad_events': self.bad_events,
         }
 
     def _finish(self, status: str) -> int:
