@@ -199,14 +199,20 @@ class Terrain:
         return np.where(self.traversable(xy), f, 0.0)
 
     # ---------------------------------------------------------------- construction and files
+    @staticmethod
+    def square_grid(size_m: float, resolution_m: float, centre_xy=(0.0, 0.0)):
+        """``(origin_xy, n)`` of the ``n x n`` grid of side about ``size_m`` centred on
+        ``centre_xy`` that the flat, generated and geotiff kinds use."""
+        n = max(1, int(round(size_m / resolution_m)))
+        half = n * resolution_m / 2
+        return (centre_xy[0] - half, centre_xy[1] - half), n
+
     @classmethod
     def flat(cls, size_m: float = 16000.0, resolution_m: float = 20.0,
              centre_xy=(0.0, 0.0)) -> 'Terrain':
-        n = max(1, int(round(size_m / resolution_m)))
-        half = n * resolution_m / 2
+        origin, n = cls.square_grid(size_m, resolution_m, centre_xy)
         z = np.zeros((n, n))
-        return cls((centre_xy[0] - half, centre_xy[1] - half), resolution_m, z,
-                   np.zeros((n, n), bool), np.zeros((n, n), bool))
+        return cls(origin, resolution_m, z, np.zeros((n, n), bool), np.zeros((n, n), bool))
 
     def save(self, path) -> Path:
         """Write ``path`` (.npz arrays) and its metadata beside it (same stem, .yaml)."""
@@ -354,12 +360,24 @@ def generate_terrain(spec, rng: np.random.Generator, centre_xy=(0.0, 0.0)) -> Te
 
 
 def terrain_from_spec(spec, seed: int, centre_xy=(0.0, 0.0)) -> Terrain:
-    """Build the terrain a scenario describes (``spec``: a ``TerrainSpec``)."""
+    """Build the terrain a scenario describes (``spec``: a ``TerrainSpec``).
+
+    A geo-referenced scenario's ``trees`` and ``obstacles`` layers (``spec.trees``,
+    ``spec.obstacles``) are read onto the grid of whichever kind built it
+    (:func:`wisar_msgs_py.geo.apply_layers`)."""
     if spec.kind == 'flat':
-        return Terrain.flat(spec.size_m, spec.resolution_m, centre_xy)
-    if spec.kind == 'generated':
+        terrain = Terrain.flat(spec.size_m, spec.resolution_m, centre_xy)
+    elif spec.kind == 'generated':
         tseed = spec.seed if spec.seed is not None else seed
-        return generate_terrain(spec, np.random.default_rng(tseed), centre_xy)
-    if spec.kind == 'file':
-        return Terrain.load(spec.path)
-    raise TerrainError(f'terrain.kind: unknown kind {spec.kind!r}')
+        terrain = generate_terrain(spec, np.random.default_rng(tseed), centre_xy)
+    elif spec.kind == 'file':
+        terrain = Terrain.load(spec.path)
+    elif spec.kind == 'geotiff':
+        from wisar_msgs_py.geo import geotiff_terrain
+        terrain = geotiff_terrain(spec)
+    else:
+        raise TerrainError(f'terrain.kind: unknown kind {spec.kind!r}')
+    if getattr(spec, 'trees', None) is not None or getattr(spec, 'obstacles', None) is not None:
+        from wisar_msgs_py.geo import apply_layers
+        terrain = apply_layers(terrain, spec)
+    return terrain
