@@ -77,9 +77,13 @@ class Observer:
         self.events, self.clock, self.states = [], [], {}
         self.history: dict = {}
         self.steps: dict = {}
-        self.node.create_subscription(String, T.EVENTS,
-                                      lambda m: self.events.append(C.loads(m.data)),
-                                      T.QOS_EVENTS.profile())
+        def on_event(m):
+            try:
+                self.events.append(C.string_to_event(m).to_dict())
+            except C.MessageError:
+                pass  # a test's own garbage
+
+        self.node.create_subscription(String, T.EVENTS, on_event, T.QOS_EVENTS.profile())
         self.node.create_subscription(Clock, T.CLOCK,
                                       lambda m: self.clock.append(C.from_stamp(m.clock)),
                                       T.QOS_CLOCK_SUB.profile())

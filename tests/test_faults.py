@@ -196,3 +196,110 @@ def test_stopped_vehicle_is_lost_then_rejoins(procs, tmp_path, ros_node, ros_exe
     child.signal_group(signal.SIGINT)
     assert child.wait_exit(15) == 130, child.describe()
     teamproc.assert_nothing_left(run_dir, pids)
+
+
+# ------------------------------------------------------------------------------- bad messages
+class _Garbage:
+    """Publishes malformed messages on every topic the team's nodes subscribe to: broken
+    JSON, NaN, vehicles outside the team, messages in another frame or with bad values,
+    and a clock that goes back.  Attachments are stamped with the current step, the worst
+    case: accepted, they would take the place of the real ones."""
+
+    def __init__(self, node, names):
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from nav_msgs.msg import Odometry, Path
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+        from wisar_msgs_py import topics as T
+        self.T, self.names = T, names
+        self.node = node
+        self.strings = [node.create_publisher(String, topic, qos.profile())
+                        for topic, qos in ((T.OBSERVATIONS, T.QOS_STEP),
+                                           (T.COMMANDS, T.QOS_STEP),
+                                           (T.REPORTS, T.QOS_REPORTS_SUB),
+                                           (T.EVENTS, T.QOS_EVENTS))]
+        self.odoms = [node.create_publisher(Odometry, T.vehicle_topic(n, topic),
+                                            T.QOS_STEP.profile())
+                      for n in names for topic in (T.DETECTIONS, T.TARGET, T.SIGHTINGS)]
+        self.paths = [node.create_publisher(Path, T.vehicle_topic(n, T.PLAN),
+                                            T.QOS_STEP.profile()) for n in names]
+        self.beats = [node.create_publisher(DiagnosticStatus, T.heartbeat_topic(n),
+                                            T.QOS_HEARTBEAT.profile())
+                      for n in names + ['coordinator', 'world']]
+        self.clock = node.create_publisher(Clock, T.CLOCK, T.QOS_CLOCK_PUB.profile())
+        self.sent = 0
+
+    def burst(self, t_s):
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+        from wisar_msgs_py import conversions as C
+        from wisar_msgs_py.mission import Sighting
+        from wisar_msgs_py.types import Trajectory
+        ns = C.stamp_ns(t_s)
+        texts = ['{"k": ', 'NaN', '[1, 2]',
+                 f'{{"type": "observations", "stamp_ns": {ns}, "k": 3, "t": NaN, "obs": {{}}}}',
+                 C.dumps({'type': 'observations', 'stamp_ns': ns, 'k': 3, 't': t_s,
+                          'obs': {'uav_99': {'n_odom': 0}}}),
+                 C.dumps({'type': 'commands', 'stamp_ns': ns, 'k': 3, 't': t_s, 'done': True,
+                          'lost': ['ugv_77'], 'commands': [], 'attach': {}}),
+                 C.dumps({'type': 'report', 'stamp_ns': ns, 'vehicle': 'uav_99', 'k': 3,
+                          't': t_s, 'position': [0, 0], 'next_position': [0, 0],
+                          'n_odom': 0}),
+                 '{"t": 8000, "type": "search_end", "vehicle": "uav_99"}',
+                 '{"t": 8000, "type": "teleport"}']
+        for pub in self.strings:
+            for text in texts:
+                pub.publish(String(data=text))
+        for pub in self.odoms:
+            for s, frame in ((Sighting((float('nan'), 0.0), (0.0, 0.0)), 'map'),
+                             (Sighting((1.0, 2.0), (0.0, float('inf'))), 'map'),
+                             (Sighting((1.0, 2.0), (0.0, 0.0)), 'odom')):
+                pub.publish(C.sighting_to_odometry(s, t_s, frame_id=frame))
+        for pub in self.paths:
+            bad = C.trajectory_to_path(Trajectory([t_s, t_s + 10], [[0, 0], [float('nan'), 1]]),
+                                       stamp_s=t_s)
+            pub.publish(bad)
+            other = C.trajectory_to_path(Trajectory([t_s, t_s + 10], [[0, 0], [5, 1]]),
+                                         stamp_s=t_s)
+            other.header.frame_id = 'odom'
+            pub.publish(other)
+        for pub, name in zip(self.beats, self.names + ['coordinator', 'world']):
+            pub.publish(DiagnosticStatus(name='uav_99', message='running',
+                                         values=[KeyValue(key='ready', value='true')]))
+            pub.publish(DiagnosticStatus(name=name, message='running',
+                                         values=[KeyValue(key='k', value='NaN')]))
+        self.clock.publish(Clock())  # time 0: far in the past
+        self.sent += 1
+
+
+def test_bad_messages_on_every_topic_are_dropped_and_change_nothing(procs, tmp_path, ros_node,
+                                                                   ros_executor):
+    ref = _engine_events(FIND_SEED)
+    obs = Observer(ros_node, ros_executor)
+    names = [f'uav_{i}' for i in range(1, 4)] + [f'ugv_{i}' for i in range(1, 11)]
+    junk = _Garbage(obs.node, names)
+    child, run_dir, out = _run(procs, tmp_path, '--seed', str(FIND_SEED))
+    obs.until(lambda: obs.clock or not child.running(), START_S, 'the first step')
+    next_burst = 0.0
+    while child.running():  # a burst on every topic twice a second, to the end of the search
+        if time.monotonic() >= next_burst:
+            junk.burst(obs.clock[-1])
+            next_burst = time.monotonic() + 0.5
+        ros_executor.spin_once(timeout_sec=0.05)
+    assert child.wait_exit(30) == 0, child.describe()
+    assert junk.sent >= 2
+    s = teamproc.summary(out)
+    assert s['status'] == 'completed' and s['reason'] == 'found'
+    assert set(s['exit_codes'].values()) == {0}, s['exit_codes']
+    assert s['events'] == [e.to_dict() for e in ref]  # nothing the garbage said counted
+    assert s['bad_events'] > 0
+    # every node dropped what reached it, with a throttled warning, and none crashed
+    for node in ['world', 'coordinator'] + names:
+        log = (run_dir / f'{node}.log').read_text()
+        assert 'dropped' in log, node
+        assert 'Traceback' not in log, (node, log[-2000:])
+        # throttled: at most one line per kind of bad message every 5 s
+        kinds = 8  # observation, commands, report, detection, plan, target, sighting, heartbeat
+        assert log.count('dropped') <= kinds * (s['wall_s'] / 5.0 + 1), node
+    teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))
