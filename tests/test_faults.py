@@ -303,3 +303,24 @@ def test_bad_messages_on_every_topic_are_dropped_and_change_nothing(procs, tmp_p
         kinds = 8  # observation, commands, report, detection, plan, target, sighting, heartbeat
         assert log.count('dropped') <= kinds * (s['wall_s'] / 5.0 + 1), node
     teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))
+
+
+# ------------------------------------------------------------------------------- clues
+def test_clue_over_ros_gives_the_engines_event_log(procs, tmp_path):
+    """A scenario with a clue: the coordinator re-plans the team on the clue's curves at the
+    clue's step, over ROS exactly as in the headless engine."""
+    from importlib import resources
+    text = (resources.files('wisar_msgs_py') / 'data' / 'example1.yaml').read_text()
+    scenario = tmp_path / 'example1_clue.yaml'
+    scenario.write_text(text.rstrip('\n') + '\nclues:\n'
+                        '  - {t_s: 8040, position: [300, -500], age_s: 600}\n')
+    ref = _engine_events(FIND_SEED, str(scenario))
+    assert 'clue' in [e.type for e in ref], 'precondition: the clue comes before the end'
+    child, run_dir, out = _run(procs, tmp_path, '--scenario', str(scenario), '--seed',
+                               str(FIND_SEED))
+    assert child.wait_exit(START_S + 600) == 0, child.describe()
+    s = teamproc.summary(out)
+    assert s['status'] == 'completed'
+    assert s['events'] == [e.to_dict() for e in ref]
+    assert s['events'][-1]['reason'] == ('found' if ref[-2].type == 'found' else 'time_up')
+    teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))
