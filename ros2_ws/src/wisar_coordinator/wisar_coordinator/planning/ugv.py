@@ -563,6 +563,11 @@ class CurveSelection:
     metrics: list = field(default_factory=list)
 
 
+#: The cost of a join bearing a UGV cannot reach in time, in the slot assignment (s): larger
+#: than any real approach, so slots that can be reached are always preferred.
+UNREACHABLE_S = 1e9
+
+
 def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=None,
                  n_bearings: int = 72, n_rotations: int = 24):
     """UGV name -> slot ``(percentile, join bearing)``, and the cost matrix (UGVs x curves,
@@ -605,6 +610,9 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
             bear = (off + TWO_PI * np.arange(n) / n) % TWO_PI
             cost = np.array([[np.interp(b, np.append(th, TWO_PI), np.append(T[i, j], T[i, j, 0]))
                               for b in bear] for i in members])
+            # A join bearing a UGV cannot reach before the end (inf) is not forbidden, only
+            # as bad as can be: every UGV of the curve must get a slot.
+            cost = np.where(np.isfinite(cost), cost, UNREACHABLE_S)
             a = min_time_assignment(cost)
             total = a.total
             if best is None or total < best[0] - 1e-6:
