@@ -230,6 +230,50 @@ def test_false_positive_both_resume_and_uav_still_ends_on_its_last_curve(false_p
     assert k_res > ctx.step_of(res.events[types.index('detection')].t) + 5
 
 
+def test_resumed_sweep_restarts_at_the_percentile_left_with_equal_effort(false_positive):
+    """Section 4.2.3: after tracking a false target the UAV's whole remaining search is
+    re-planned: the new sweep starts on the curve of the percentile it left (that of its
+    plan position when it began tracking), advances the percentile in proportion to the
+    bearing (constant dP/dtheta, eq. 10) over the rest of its range, and ends on 100 % at
+    t_end.  Percentiles and bearings from the curves, not from the planner."""
+    ctx, _, paths, uav_plan = false_positive
+    curves = ctx.curves
+    uav = _uav_with_plan(ctx, uav_plan.trajectory)
+    world = World(ctx, target_paths=paths)
+    plan_xy = ctx.sample(uav_plan.trajectory)
+    pos_prev = pos = tuple(plan_xy[1])
+    cmds, k_track, k_resume = [], None, None
+    for k in range(1, 1000):
+        obs = world.observe(k, {'uav_1': pos_prev}, {'uav_1': pos})['uav_1']
+        rep = uav.step(obs, cmds)
+        cmds = []
+        if rep.new_detection and k_track is None:
+            cmds = [Command('uav_1', k, 'track', uav='uav_1', sighting=rep.sighting)]
+            k_track = k + 1  # the step at which the UAV leaves its plan
+        if k_track is not None and k == k_track + 40:
+            cmds = [Command('uav_1', k, 'resume')]
+            k_resume = k + 1
+        pos_prev, pos = pos, rep.next_position
+        if k_resume is not None and k > k_resume:
+            break
+    assert k_track is not None and uav.mode == 'search'
+    p_left = float(curves.percentile_of(plan_xy[k_track], ctx.time_of(k_track)))
+    new = uav.plan
+    assert new.t_start == ctx.time_of(k_resume)
+    # A straight transit to the curve it left, then the sweep.
+    xy, t = new.xy[1:], new.t[1:]
+    p = curves.percentile_of(xy, t)
+    th = np.unwrap(curves.bearing_of(xy))
+    assert abs(p[0] - p_left) < 0.01
+    assert_allclose(np.hypot(*(xy[0] - new.xy[0])) / (t[0] - new.t[0]), 50.0, rtol=1e-6)
+    rate = np.diff(p) / np.diff(th)
+    C = (p[-1] - p[0]) / (th[-1] - th[0])
+    assert_allclose(rate, C, rtol=0.05)
+    assert abs(p[-1] - 100.0) < 0.5 and abs(t[-1] - ctx.t_end_s) <= 0.01 * (t[-1] - t[0])
+    # It searches faster than the original plan did, having lost time: a larger C.
+    assert C > uav_plan.C * 1.001
+
+
 def test_false_positive_with_a_plan_rejoining_method(false_positive):
     ctx, plan, paths, _ = false_positive
     res = run_mission(ctx, target_paths=paths, record=True, plan=plan, method='am1')

@@ -193,3 +193,49 @@ def test_am2_belief_steers_to_unsearched_mass(curves, flat):
     # It leaves the LKP for where the targets are (the curves are 0.15-1.05 m/s * t out).
     r = np.hypot(*tr.xy.T)
     assert np.median(r[len(r) // 2:]) > 0.15 * 3600
+
+
+def _bottleneck_check(curves, plan, pos, t, speed=50.0):
+    """The plan's UAV-to-range assignment against brute force over every permutation of
+    the same ranges: (its longest time to reach the first curve of its range, the best)."""
+    names = sorted(pos)
+    ranges = [plan.uav_ranges_pct[n] for n in names]
+    cost = np.array([[transit(curves, pos[n], t, a, speed)[0] for a, _ in ranges]
+                     for n in names])
+    best = min(max(cost[i, p[i]] for i in range(len(names)))
+               for p in itertools.permutations(range(len(names))))
+    return float(np.max(np.diag(cost))), float(best)
+
+
+def test_replan_of_planned_ranges_uses_the_bottleneck_assignment(curves, flat):
+    """Section 4.3: UAVs halted mid-search are given the ranges of the re-planned partition
+    so that the longest time any of them needs to reach its range is least (the linear
+    bottleneck assignment), checked against brute force over all assignments of the same
+    ranges.  Scattered UAVs, ranges not fixed by the scenario."""
+    sc = _scenario(n_uav=3, n_ugv=0)
+    assert sc.team.uav_ranges_pct is None
+    t = 4000.0
+    pos = {'uav_1': tuple(curves.point(0.4, t, 92.0)), 'uav_2': tuple(curves.point(2.5, t, 8.0)),
+           'uav_3': tuple(curves.point(4.4, t, 55.0))}
+    re = plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=FAST)
+    assert re.success, re.message
+    _check_window(re, pos, t, 4500.0)
+    spans = sorted(re.uav_ranges_pct.values())
+    assert spans[0][0] == 0.0 and spans[-1][1] == 100.0
+    assert all(a[1] == b[0] for a, b in zip(spans[:-1], spans[1:]))
+    chosen, best = _bottleneck_check(curves, re, pos, t)
+    assert chosen == pytest.approx(best, rel=1e-9, abs=1e-6)
+    # The UAV out near the 92 % curve takes the outer range, the one near the LKP the inner.
+    assert re.uav_ranges_pct['uav_1'][1] == 100.0 and re.uav_ranges_pct['uav_2'][0] == 0.0
+    for n in pos:
+        assert_allclose(re.trajectories[n].xy[0], pos[n])
+    # The sample-detection rule remains an option; its assignment is checked the same way
+    # only for being a valid split (it need not be bottleneck-optimal).
+    det = dataclasses.replace(FAST, partition=dataclasses.replace(FAST.partition,
+                                                                   assignment='detections'))
+    alt = plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=det)
+    assert alt.success and sorted(alt.uav_ranges_pct.values())[-1][1] == 100.0
+    with pytest.raises(ValueError, match='assignment'):
+        bad = dataclasses.replace(FAST, partition=dataclasses.replace(FAST.partition,
+                                                                       assignment='nearest'))
+        plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=bad)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from planning_fixtures import analytic_curves, curve_normal
+from planning_fixtures import analytic_curves, curve_normal, rate_mps
 from wisar_coordinator.planning.curveops import ops_for
 from wisar_coordinator.planning.uav_range import (UavRangeOptions, plan_uav_range,
-                                                  plan_uav_ranges)
+                                                  plan_uav_ranges, skip_bands, transit)
 
 
 @pytest.fixture(scope='module')
@@ -190,3 +190,85 @@ def test_recorded_paths_with_repeated_times_still_make_a_trajectory():
     kept = _strictly_timed(rows)
     np.testing.assert_array_equal(kept[:, 0], [10.0, 11.0, 12.0])
     np.testing.assert_allclose(Trajectory(kept[:, 0], kept[:, 1:3]).position_at(11.5), [1.5, 0])
+
+
+def _steps_against_eq14(curves, res, r, v, vt):
+    """For every sweep step: the outward speed (along the normal of the chord of the UAV's
+    current curve over the step, from IsoCurves.point), the eq. 14 bound computed here in
+    closed form, the bearing advance and the planner's flag."""
+    k0 = res.sweep_start_index
+    xy, t = res.trajectory.xy[k0:], res.trajectory.t[k0:]
+    th = np.unwrap(curves.bearing_of(xy))
+    x0, x1, t0, dt = xy[:-1], xy[1:], t[:-1], np.diff(t)
+    p0 = curves.percentile_of(x0, t0)
+    c0 = curves.point(th[:-1], t0, p0)
+    c1 = curves.point(th[1:], t0, p0)
+    tang = (c1 - c0) / np.maximum(np.hypot(*(c1 - c0).T), 1e-12)[:, None]
+    vel = (x1 - x0) / dt[:, None]
+    v_perp = vel[:, 0] * tang[:, 1] - vel[:, 1] * tang[:, 0]
+    # Eq. 14 with l the length of the UAV's current curve: a circle of radius rate(p) t.
+    length = 2 * np.pi * rate_mps(p0, 0.0) * t0
+    # The first step leaves the LKP itself (the 0 % curve, of no length): no normal there.
+    ok = length > 1.0
+    v_min = 2 * r * v / np.where(ok, length, 1.0) - vt
+    return v_perp[ok], v_min[ok], np.diff(th)[ok], res.constrained[1:][ok], ok
+
+
+def test_eq14_from_both_sides():
+    """Eq. 14, v_perp_min = 2 r v / l - v_tmax: steps left as eq. 11 made them move out at
+    least that fast, and every step the check adjusted moves out at exactly that speed
+    (capped at 0.95 v) and holds its heading until the bearing theta0 + dtheta."""
+    circles = analytic_curves(rate0_mps=0.0)
+    r, v, vt = 30.0, 50.0, 1.39
+    o = UavRangeOptions(speed_mps=v, radius_m=r, t_end_s=2700, target_speed_max_mps=vt)
+    res = plan_uav_range(circles, (0.0, 0.0), 900.0, o)
+    assert res.success, res.message
+    v_perp, v_min, dth, cons, ok = _steps_against_eq14(circles, res, r, v, vt)
+    assert (~ok).sum() <= 1
+    bound = np.minimum(v_min, 0.95 * v)
+    # The planner takes l from the polygon through 360 bearings, 1.3e-5 short of the circle.
+    tol = 1e-4 * np.abs(bound) + 1e-6 * v
+    # The bound the planner reports is eq. 14's.
+    assert_allclose(res.v_perp_min_mps[1:][ok], v_min, rtol=1e-4, atol=1e-4)
+    # Unconstrained steps: fast enough already.
+    assert (~cons).sum() > 100
+    assert np.all(v_perp[~cons] >= bound[~cons] - tol[~cons])
+    # Constrained steps: exactly the bound, most of them below the 0.95 v cap.
+    assert np.count_nonzero(cons & (v_min < 0.95 * v)) >= 5
+    assert np.all(np.abs(v_perp[cons] - bound[cons]) <= tol[cons])
+    # ...held to the next bearing of the schedule (the last step may be shortened).
+    step = min(o.dtheta_rad, 1.0 / res.C)
+    inner = cons.copy()
+    inner[-1] = False
+    assert_allclose(dth[inner], step, rtol=1e-6)
+
+
+def test_transit_is_the_soonest_interception_of_the_start_curve(ellipses):
+    """The UAV reaches its start curve at the bearing it can reach soonest: eq. 11 solved
+    here by brentq on a finer grid of bearings than the planner's."""
+    from scipy.optimize import brentq
+    start, t0, v = (2500.0, -3200.0), 5000.0, 50.0
+    for p in (10.0, 40.0, 90.0):
+        dt, th, xy = transit(ellipses, start, t0, p, v)
+
+        def T(b):
+            f = lambda s: v * s - np.hypot(*(ellipses.point(b, t0 + s, p) - start))  # noqa
+            return brentq(f, 0.0, 1e5)
+
+        best = min(T(b) for b in np.linspace(0, 2 * np.pi, 1440, endpoint=False))
+        assert best - 1e-6 <= dt <= best * 1.002 + 0.5
+        assert_allclose(v * dt, np.hypot(*(np.asarray(xy) - start)), rtol=1e-9)
+        assert abs(float(ellipses.percentile_of(np.asarray(xy), t0 + dt)) - p) < 1e-6
+
+
+def test_skipped_band_is_the_half_width_either_side(circles):
+    """A UGV curve p_g is skipped over the radial band +- h about it: on these curves
+    dr/dp = 0.009 t m per percent, so the band is p_g +- h / (0.009 t_mid)."""
+    bands = skip_bands(circles, (50.0, 70.0), 60.0, 5000.0, 0.0, 100.0)
+    w = 60.0 / (0.009 * 5000.0)
+    assert_allclose(np.asarray(bands), [[50 - w, 50 + w], [70 - w, 70 + w]], rtol=1e-6)
+    o = UavRangeOptions(speed_mps=50, radius_m=30, t_end_s=7200, p_start_pct=40,
+                        p_end_pct=90, skip_curves_pct=(50, 70), skip_halfwidth_m=60,
+                        target_speed_max_mps=1.39)
+    res = plan_uav_range(circles, (0.0, 0.0), 2800.0, o)  # the middle of the plan is 5000 s
+    assert_allclose(np.asarray(res.skip_bands_pct), np.asarray(bands), rtol=1e-9)

@@ -141,3 +141,159 @@ def test_batched_ugvs_and_deterministic(circles):
         assert_array_equal(ra.trajectory.xy, rb.trajectory.xy)
         single = plan_ugv_curve(circles, flat, (0.0, 0.0), 3600.0, o)
         assert_allclose(single.trajectory.xy, ra.trajectory.xy, atol=1e-6)
+
+
+def _plane(gx, gy, size_m=12000.0, res=20.0):
+    """Terrain tilted as the plane h = gx x + gy y (no trees, no obstacles)."""
+    n = int(size_m / res)
+    c = -size_m / 2 + (np.arange(n) + 0.5) * res
+    elev = gx * c[None, :] + gy * c[:, None]
+    return Terrain((-size_m / 2, -size_m / 2), res, elev, np.zeros((n, n), bool),
+                   np.zeros((n, n), bool))
+
+
+def _factor_by_hand(slope):
+    """The UGV speed factor of eq. 17's model (docs/isoprob.md): 1 on level ground and gentle
+    descents, exp(-4 s) uphill, exp(-2 (|s| - 0.15)) on descents steeper than 15 %."""
+    s = np.asarray(slope, float)
+    return np.where(s > 0, np.exp(-4.0 * s), np.where(s < -0.15, np.exp(-2.0 * (-s - 0.15)),
+                                                       1.0))
+
+
+def test_ride_on_a_tilted_plane_is_slowed_by_the_slope_along_the_heading(circles):
+    """Eqs. 17-18 on the plane h = 0.18 x + 0.08 y: each step of the ride has length
+    v f(slope along its heading) dt, and ends on the curve, so the UGV slows uphill and
+    keeps its speed on gentle descents."""
+    gx, gy = 0.18, 0.08
+    plane = _plane(gx, gy)
+    t0, p, v, dt = 3600.0, 50.0, 5.0, 20.0
+    start = tuple(circles.point(2.0, t0, p))
+    o = UgvCurveOptions(speed_mps=v, radius_m=5, curve_pct=p, t_end_s=t0 + 3000, step_s=dt)
+    res = plan_ugv_curve(circles, plane, start, t0, o)
+    assert res.success, res.message
+    assert res.approach_s == 0.0  # it starts on its curve
+    tr = res.trajectory
+    d = np.diff(tr.xy, axis=0)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    slope = gx * np.cos(heading) + gy * np.sin(heading)
+    f = _factor_by_hand(slope)
+    ride = res.on_curve[1:] & (np.diff(tr.t) > 0)
+    assert ride.sum() >= 100
+    assert_allclose(np.hypot(d[:, 0], d[:, 1])[ride], (v * f * np.diff(tr.t))[ride], rtol=1e-6)
+    assert_allclose(circles.percentile_of(tr.xy[1:][ride], tr.t[1:][ride]), p, atol=1e-6)
+    # Going round the curve it meets every slope: uphill, level and steep downhill.
+    assert slope[ride].max() > 0.15 and slope[ride].min() < -0.16
+    assert f[ride].min() < 0.6 and np.any(f[ride] == 1.0)
+    # On flat ground the same ride is at full speed: the slope is what slowed it.
+    flat = plan_ugv_curve(circles, Terrain.flat(12000, 20), start, t0, o).trajectory
+    assert_allclose(np.hypot(*np.diff(flat.xy, axis=0).T) / np.diff(flat.t), v, rtol=1e-6)
+
+
+def test_approach_joins_the_curve_at_its_soonest_point(circles):
+    """From off the curve the UGV joins it where it can get soonest (Section 4.2.3, 'as soon
+    as possible'): the least of v T = |x_c(theta, t0 + T, p) - x0| over bearings, here by
+    brentq on a finer grid than the planner's."""
+    from scipy.optimize import brentq
+    flat = Terrain.flat(16000, 20)
+    t0, v = 4000.0, 5.0
+    for start, p in (((-2500.0, 1200.0), 70.0), ((300.0, 150.0), 30.0)):
+        o = UgvCurveOptions(speed_mps=v, radius_m=5, curve_pct=p, t_end_s=t0 + 1200)
+        res = plan_ugv_curve(circles, flat, start, t0, o)
+        assert res.success, res.message
+
+        def T(b):
+            f = lambda s: v * s - np.hypot(*(circles.point(b, t0 + s, p) - start))  # noqa
+            return brentq(f, 0.0, 1e5)
+
+        best = min(T(b) for b in np.linspace(0, 2 * np.pi, 1440, endpoint=False))
+        assert best - 1e-6 <= res.approach_s <= best * 1.002 + 0.5
+        assert abs(float(circles.percentile_of(np.asarray(res.join_xy), res.t_join_s)) - p) < 1e-6
+
+
+def test_eq15_against_a_hand_computed_table():
+    """B = w_T (0.5 T/T_max + 0.5 E/E_max) + w_S S/S_max for three curve counts:
+
+    ==  ====  ===  ===  ==================================================
+    n   T     E    S    B (w_T = w_S = 0.5)
+    ==  ====  ===  ===  ==================================================
+    1   0.90  300  0.8  0.5 (0.5 + 0.5) + 0.5 = 1
+    2   0.80  200  0.6  0.5 (0.5 * 8/9 + 0.5 * 2/3) + 0.5 * 3/4 = 55/72
+    3   0.85  100  0.7  0.5 (0.5 * 17/18 + 0.5 * 1/3) + 0.5 * 7/8 = 109/144
+    ==  ====  ===  ===  ==================================================
+
+    n = 3 has the least B.  With w_T = 0.8, w_S = 0.2: B = 1, 0.8 (4/9 + 1/3) + 0.2 * 3/4
+    = 139/180 and 0.8 (17/36 + 1/6) + 0.2 * 7/8 = 247/360, so n = 3 again; with w_T = 0.2,
+    w_S = 0.8 the success term rules: 0.2 (7/9) + 0.6 = 0.7556 against 0.2 (23/36) + 0.7
+    = 0.8278, so n = 2."""
+    from wisar_coordinator.planning.ugv import eq15_choice
+
+    def rows():
+        return [dict(n=1, T=0.90, E=300.0, S=0.8), dict(n=2, T=0.80, E=200.0, S=0.6),
+                dict(n=3, T=0.85, E=100.0, S=0.7)]
+
+    r = rows()
+    assert eq15_choice(r, (0.5, 0.5)) == 2
+    assert_allclose([x['B'] for x in r], [1.0, 55 / 72, 109 / 144], rtol=1e-12)
+    r = rows()
+    assert eq15_choice(r, (0.8, 0.2)) == 2
+    assert_allclose([x['B'] for x in r], [1.0, 139 / 180, 247 / 360], rtol=1e-12)
+    r = rows()
+    assert eq15_choice(r, (0.2, 0.8)) == 1
+    assert_allclose([x['B'] for x in r], [1.0, 0.2 * 7 / 9 + 0.6, 0.2 * 23 / 36 + 0.7],
+                    rtol=1e-12)
+    # Equal B: the fewer curves.
+    assert eq15_choice([dict(n=1, T=1.0, E=1.0, S=1.0), dict(n=2, T=1.0, E=1.0, S=1.0)]) == 0
+
+
+def _dense_contacts(veh_xy, tgt_xy, radius, sub=40):
+    """First interval index (-1: none) at which each sample comes within ``radius`` of each
+    vehicle, both moving linearly between the sample times, by dense sub-sampling:
+    ``veh_xy`` (V, S+1, 2), ``tgt_xy`` (N, S+1, 2) -> (N, V)."""
+    s = (np.arange(sub + 1) / sub)[None, None, None, :, None]
+    rel0 = tgt_xy[:, None, :-1] - veh_xy[None, :, :-1]
+    rel1 = tgt_xy[:, None, 1:] - veh_xy[None, :, 1:]
+    d = np.hypot(*np.moveaxis(rel0[..., None, :] + s * (rel1 - rel0)[..., None, :], -1, 0))
+    hit = (d.min(axis=-1) <= radius)  # (N, V, S)
+    return np.where(hit.any(axis=2), np.argmax(hit, axis=2), -1)
+
+
+def test_eq15_metrics_of_the_chosen_curves_and_the_choice(circles):
+    """select_curves: the B of every candidate is eq. 15 of its metrics, the least B is
+    chosen, and the chosen candidate's T_n, E_n, S_n are those of its rides, recomputed here
+    from the samples (search time to the first UGV contact, nearest UGV's travel time every
+    60 s as in eq. 8, fraction never met)."""
+    from wisar_coordinator.planning.evaluate import make_eval_set
+    from wisar_coordinator.planning.ugv import UgvSpec, select_curves
+    from wisar_msgs_py.scenario import MotionModel
+
+    t0, t1 = 3600.0, 4500.0
+    model = MotionModel(speed_mean_mps=0.7, speed_std_mps=0.23, sigma_theta_rad=np.pi / 3,
+                        d_max_m=100.0)
+    ev = make_eval_set(model, None, circles, t0, t1, 300, 10.0, np.random.default_rng(9))
+    ugvs = [UgvSpec(f'ugv_{i + 1}', 5.0, 15.0, (0.0, 0.0)) for i in range(4)]
+    sel = select_curves(circles, None, ugvs, t0, t1, ev, max_curves=3)
+    rows = sel.metrics
+    assert len(rows) >= 2
+    mx = {k: max(r[k] for r in rows) for k in 'TES'}
+    B = [0.5 * (0.5 * r['T'] / mx['T'] + 0.5 * r['E'] / mx['E']) + 0.5 * r['S'] / mx['S']
+         for r in rows]
+    assert_allclose([r['B'] for r in rows], B, rtol=1e-12)
+    best = rows[int(np.argmin(B))]
+    assert sel.curves_pct == best['curves_pct'] and sel.per_curve == best['per_curve']
+    # The chosen rides, against the samples.
+    ts = ev.times
+    veh = np.stack([np.stack([np.interp(ts, sel.plans[u.name].trajectory.t,
+                                        sel.plans[u.name].trajectory.xy[:, c]) for c in (0, 1)],
+                             axis=-1) for u in ugvs])
+    k = _dense_contacts(veh, ev.xy, 15.0)
+    met = (k >= 0).any(axis=1)
+    first = np.where(k >= 0, k, ts.size).min(axis=1)
+    t_det = np.where(met, ts[np.minimum(first, ts.size - 1)], t1)
+    n = ev.n
+    assert abs(best['S'] - (1.0 - met.mean())) <= 2.0 / n
+    assert abs(best['T'] - np.mean((t_det - t0) / (t1 - t0))) <= 2.0 / n
+    sub = slice(None, None, 6)  # every 60 s
+    dist = np.hypot(ev.xy[:, None, sub, 0] - veh[None, :, sub, 0],
+                    ev.xy[:, None, sub, 1] - veh[None, :, sub, 1]) / 5.0
+    assert_allclose(best['E'], dist.min(axis=1).mean(), rtol=1e-9)
+    assert 0.0 < best['S'] < 1.0

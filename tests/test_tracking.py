@@ -4,6 +4,7 @@ virtual target (paper Section 4.2.2)."""
 import math
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from wisar_agents.tracking import (TrackEstimate, TrackEstimator, VirtualTarget,
@@ -25,8 +26,8 @@ def test_mle_recovers_d_max_and_sigma_from_500_segments():
     d = rng.uniform(0.0, D_MAX, 500)
     dev = wrap_angle(rng.normal(0.0, SIGMA, 500))
     est = mle_d_max(d)
-    assert est.mle_m == d.max()
-    assert_allclose(est.d_max_m, d.max() * 501 / 500)  # the unbiased correction we use
+    assert est.mle_m == d.max() and est.d_max_m == d.max()  # eq. 27: the MLE by default
+    assert_allclose(mle_d_max(d, estimator='unbiased').d_max_m, d.max() * 501 / 500)
     assert abs(est.d_max_m - D_MAX) / D_MAX < 0.05
     s = mle_sigma_theta(dev)
     assert abs(s.sigma_theta_rad - SIGMA) / SIGMA < 0.05
@@ -57,19 +58,70 @@ def test_wrapped_normal_is_a_density():
         assert_allclose(np.trapezoid(p, x), 1.0, rtol=1e-6)
 
 
+def test_d_max_mle_maximises_the_eq27_likelihood():
+    """Eq. 27 by brute force: the average log-likelihood of U(0, d) data, ln(1/d) where every
+    d_i <= d and -inf otherwise, over a fine grid of d; its maximum is the default estimate."""
+    rng = np.random.default_rng(4)
+    for n in (1, 3, 8, 40):
+        d = rng.uniform(0.0, D_MAX, n)
+        grid = np.linspace(1.0, 300.0, 299001)
+        with np.errstate(divide='ignore'):
+            ll = np.where(grid[:, None] >= d[None, :], -np.log(grid)[:, None], -np.inf).mean(1)
+        best = grid[int(np.argmax(ll))]
+        assert_allclose(mle_d_max(d).d_max_m, best, atol=1e-3)
+        assert mle_d_max(d).estimator == 'mle'
+
+
 def test_unbiased_d_max_on_average():
     rng = np.random.default_rng(11)
     n = 5
     d = rng.uniform(0, D_MAX, (20000, n))
-    raw = d.max(axis=1)
-    assert abs(raw.mean() - D_MAX * n / (n + 1)) < 0.5  # the MLE is biased low
-    unbiased = np.array([mle_d_max(r).d_max_m for r in d[:2000]])
+    mle = np.array([mle_d_max(r).d_max_m for r in d[:2000]])
+    assert abs(mle.mean() - D_MAX * n / (n + 1)) < 1.0  # the MLE is biased low
+    unbiased = np.array([mle_d_max(r, estimator='unbiased').d_max_m for r in d[:2000]])
     assert abs(unbiased.mean() - D_MAX) < 1.0
+    with pytest.raises(ValueError, match='estimator'):
+        mle_d_max([1.0], estimator='mean')
 
 
 def test_censored_legs_bound_d_max():
     est = mle_d_max([10.0, 20.0], censored_m=[80.0])
     assert est.d_max_m == 80.0 and est.mle_m == 20.0
+    assert mle_d_max([10.0, 20.0], censored_m=[15.0]).d_max_m == 20.0
+
+
+def _zigzag(legs_m, speed=0.8, start=(1500.0, 300.0)):
+    """A track sampled every second along legs of the given lengths, turning 60 degrees
+    left and right in turn: every turn is seen, so all but the first and last leg are
+    complete."""
+    pts = [np.asarray(start, float)]
+    h = 0.3
+    for i, L in enumerate(legs_m):
+        n = int(round(L / speed))
+        u = np.array([math.cos(h), math.sin(h)])
+        base = pts[-1]
+        pts.extend([base + speed * (j + 1) * u for j in range(n)])
+        h += (1 if i % 2 == 0 else -1) * math.pi / 3
+    xy = np.asarray(pts)
+    return np.arange(xy.shape[0], dtype=float), xy
+
+
+def test_estimate_motion_uses_the_mle_from_three_complete_legs():
+    # Complete legs 40, 72 and 56 m between a censored first and last one: d_max is the
+    # longest complete leg (the MLE), not the prior 100 m nor (n+1)/n of it.
+    t, xy = _zigzag([20.0, 40.0, 72.0, 56.0, 12.0])
+    m = estimate_motion(t, xy, (0.0, 0.0), 100.0, SIGMA)
+    assert m.n_lengths == 3 and not m.d_from_prior
+    assert_allclose(m.d_max_m, 72.0, atol=0.01)
+    u = estimate_motion(t, xy, (0.0, 0.0), 100.0, SIGMA, d_max_estimator='unbiased')
+    assert_allclose(u.d_max_m, 72.0 * 4 / 3, atol=0.02)
+    # Below the floor of three complete legs the prior is kept (raised to the longest leg).
+    t2, xy2 = _zigzag([20.0, 40.0, 72.0, 12.0])
+    m2 = estimate_motion(t2, xy2, (0.0, 0.0), 100.0, SIGMA)
+    assert m2.n_lengths == 2 and m2.d_from_prior and m2.d_max_m == 100.0
+    m3 = estimate_motion(t2, xy2, (0.0, 0.0), 100.0, SIGMA, min_lengths=2)
+    assert not m3.d_from_prior
+    assert_allclose(m3.d_max_m, 72.0, atol=0.01)
 
 
 def test_segments_of_an_observed_walk_match_the_model_record():

@@ -9,10 +9,11 @@
 * :func:`mle_d_max` and :func:`mle_sigma_theta` are the maximum-likelihood estimates of the
   motion model's parameters from those observations (eqs. 27-28):
 
-  - ``d_i ~ U(0, d_max)``: the average log-likelihood ``-ln d`` for ``d >= max d_i`` is
-    largest at ``max d_i``.  That estimate is biased low (its mean is ``n/(n+1) d_max``); we
-    use the unbiased ``(n+1)/n max d_i`` (the minimum-variance unbiased estimator) and report
-    the raw maximum too.  Censored legs only say ``d_max >= their length``.
+  - ``d_i ~ U(0, d_max)``: the average log-likelihood of eq. 27 is ``-ln d`` for
+    ``d >= max d_i`` (and ``-inf`` below), largest at ``max d_i``: the MLE, the default.
+    It is biased low (its mean is ``n/(n+1) d_max``); ``estimator='unbiased'`` gives
+    ``(n+1)/n max d_i`` instead (the minimum-variance unbiased estimator).  Censored legs only
+    say ``d_max >= their length``.
   - heading deviations ``delta_i = wrap(theta_i - bearing_i) ~ wrapped N(0, sigma)``: the
     average log-likelihood of the wrapped normal is maximised numerically
     (``scipy.optimize.minimize_scalar``, bounded).
@@ -215,31 +216,43 @@ def _turning_point(b0, h0, a1, h1, max_path_m):
 # ------------------------------------------------------------------------------ MLE
 
 
+#: Estimators of ``d_max`` (eq. 27): the maximum-likelihood ``max d_i`` (the paper's) and
+#: the unbiased ``(n+1)/n max d_i``.
+D_MAX_ESTIMATORS = ('mle', 'unbiased')
+
+
 @dataclass
 class DMaxEstimate:
-    """``d_max_m``: the estimate used (unbiased ``(n+1)/n max``, raised to the longest
-    censored leg); ``mle_m``: the raw maximum-likelihood estimate ``max d_i``; ``n``: the
-    number of complete legs."""
+    """``d_max_m``: the estimate used (``estimator``'s, raised to the longest censored leg);
+    ``mle_m``: the maximum-likelihood estimate ``max d_i`` of eq. 27; ``n``: the number of
+    complete legs; ``estimator``: ``'mle'`` or ``'unbiased'``."""
 
     d_max_m: float
     mle_m: float
     n: int
+    estimator: str = 'mle'
 
 
-def mle_d_max(lengths_m, censored_m=()) -> DMaxEstimate:
+def mle_d_max(lengths_m, censored_m=(), *, estimator: str = 'mle') -> DMaxEstimate:
     """Estimate ``d_max`` of ``U(0, d_max)`` from complete leg lengths (eq. 27).
 
-    With no complete leg the estimate is the longest censored leg (a lower bound) or 0."""
+    ``estimator='mle'`` (default) maximises the average log-likelihood of eq. 27, i.e.
+    ``max d_i``; ``'unbiased'`` scales it by ``(n+1)/n``.  Censored legs raise the estimate
+    to their length.  With no complete leg the estimate is the longest censored leg (a lower
+    bound) or 0."""
+    if estimator not in D_MAX_ESTIMATORS:
+        raise ValueError(f"estimator: must be one of {', '.join(D_MAX_ESTIMATORS)}, "
+                         f"got {estimator!r}")
     d = np.asarray(lengths_m, dtype=float).reshape(-1)
     c = np.asarray(censored_m, dtype=float).reshape(-1)
     lower = float(c.max()) if c.size else 0.0
     if d.size == 0:
-        return DMaxEstimate(lower, lower, 0)
+        return DMaxEstimate(lower, lower, 0, estimator)
     if np.any(d < 0) or not np.all(np.isfinite(d)):
         raise ValueError('lengths_m: must be finite and not negative')
     mle = float(d.max())
-    unbiased = mle * (d.size + 1) / d.size
-    return DMaxEstimate(max(unbiased, lower), mle, int(d.size))
+    est = mle if estimator == 'mle' else mle * (d.size + 1) / d.size
+    return DMaxEstimate(max(est, lower), mle, int(d.size), estimator)
 
 
 def wrapped_normal_logpdf(delta, sigma: float, n_wraps: int | None = None):
@@ -295,13 +308,16 @@ class MotionEstimate:
 
 
 def estimate_motion(t, xy, lkp, prior_d_max_m: float, prior_sigma_rad: float, *,
-                    min_lengths: int = 3, min_headings: int = 3) -> MotionEstimate:
-    """Estimate ``d_max`` and ``sigma_theta`` from an observed track, falling back to the
-    planner's prior values when the track holds fewer than ``min_lengths`` complete legs or
-    ``min_headings`` headings (a track of a minute or two rarely holds more than a few)."""
+                    min_lengths: int = 3, min_headings: int = 3,
+                    d_max_estimator: str = 'mle') -> MotionEstimate:
+    """Estimate ``d_max`` (eq. 27, ``d_max_estimator``: see :func:`mle_d_max`) and
+    ``sigma_theta`` (eq. 28) from an observed track, falling back to the planner's prior
+    values when the track holds fewer than ``min_lengths`` complete legs or ``min_headings``
+    headings (a floor of ours, not the paper's: a track of a minute or two rarely holds more
+    than a few, and one or two legs say little about ``d_max``)."""
     seg = extract_segments(t, xy, lkp)
     if seg.lengths_m.size >= min_lengths:
-        d = mle_d_max(seg.lengths_m, seg.censored_m).d_max_m
+        d = mle_d_max(seg.lengths_m, seg.censored_m, estimator=d_max_estimator).d_max_m
         d_prior = False
     else:
         d = max(float(prior_d_max_m), float(seg.censored_m.max()) if seg.censored_m.size

@@ -56,14 +56,21 @@ class UavOptions:
     ``acquire_steps``: steps allowed after a ``track`` command to bring the target into
     view; ``emerge_grace_s``: how long a virtual target may stand in the open unseen;
     ``min_lengths``/``min_headings``: observed legs/headings needed before the estimated
-    ``d_max``/``sigma_theta`` replace the planner's prior values."""
+    ``d_max``/``sigma_theta`` replace the planner's prior values (our floor; the paper has
+    none); ``d_max_estimator``: ``'mle'`` (eq. 27, the maximum leg) or ``'unbiased'``
+    (``(n+1)/n`` times it), see :func:`wisar_agents.tracking.mle_d_max`."""
 
     acquire_steps: int = 5
     emerge_grace_s: float = 3.0
     min_lengths: int = 3
     min_headings: int = 3
+    d_max_estimator: str = 'mle'
 
     def validate(self):
+        from wisar_agents.tracking import D_MAX_ESTIMATORS
+        if self.d_max_estimator not in D_MAX_ESTIMATORS:
+            raise ValueError(f"UavOptions.d_max_estimator: must be one of "
+                             f"{', '.join(D_MAX_ESTIMATORS)}, got {self.d_max_estimator!r}")
         if not (isinstance(self.acquire_steps, int) and self.acquire_steps >= 1):
             raise ValueError(f'UavOptions.acquire_steps: must be a whole number >= 1, '
                              f'got {self.acquire_steps!r}')
@@ -253,7 +260,8 @@ class UavBehaviour(PlanFollower):
         o = self.options
         motion = estimate_motion(tt, xy, lkp, sc.target.model.d_max_m,
                                  sc.target.model.sigma_theta_rad, min_lengths=o.min_lengths,
-                                 min_headings=o.min_headings)
+                                 min_headings=o.min_headings,
+                                 d_max_estimator=o.d_max_estimator)
         self.virtual = VirtualTarget(self.track.estimate, motion)
         self.mode = 'virtual'
         self._open_s = 0.0

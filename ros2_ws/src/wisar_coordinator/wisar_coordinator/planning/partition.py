@@ -15,9 +15,15 @@ Method (the paper does not give one):
    ``[a, b]`` the ``C`` that ends exactly on ``b`` at ``t_end`` is interpolated (in log C).
 2. Every grid range is swept once with its ``C`` (all of them in one lane batch) and checked
    against the samples in bulk (:func:`~wisar_coordinator.coverage.first_contacts`).
-3. Every partition of the grid (and every distinct assignment of UAV classes to its ranges)
-   is scored by the union of its sweeps' detections; the best is kept.  Beyond
-   ``max_combinations`` a coordinate descent over the breakpoints replaces the enumeration.
+3. Every partition of the grid is scored by the union of its sweeps' detections; the best
+   is kept.  Which UAV sweeps which range of a partition is, by default
+   (``assignment='bottleneck'``), the paper's rule (Sections 4.1.1 and 4.3): the linear
+   bottleneck assignment of the times the UAVs need to reach the first curve of each range
+   (:func:`~.assignment.bottleneck_assignment`, least total among the bottleneck-optimal
+   ones, the team's order on ties).  ``assignment='detections'`` instead scores every
+   distinct assignment of UAV classes to the ranges and keeps the one that detects most
+   samples.  Beyond ``max_combinations`` a coordinate descent over the breakpoints replaces
+   the enumeration.
 4. The best partition is refined on a local lattice of ``refine_pct`` steps around each
    breakpoint (steps 1-3 again for the new ranges).
 5. Sample scores are noisy and the optimum is flat (with sparse coverage the detection
@@ -27,8 +33,9 @@ Method (the paper does not give one):
    UAVs spend the most equal effort per curve (least spread of ``log C``) is chosen: the
    paper's equal-effort principle, extended across the team, breaks the statistical ties.
 
-Within a class of identical UAVs the ranges go to the UAVs by the bottleneck assignment of
-their transit times (:mod:`.assignment`), so that equal costs keep the team's order.
+With ``assignment='detections'``, within a class of identical UAVs the ranges go to the
+UAVs by the bottleneck assignment of their transit times (:mod:`.assignment`), so that equal
+costs keep the team's order.
 """
 
 from __future__ import annotations
@@ -51,7 +58,11 @@ class PartitionOptions:
     """``grid_pct``: breakpoint grid; ``refine_pct``/``refine_steps``: local refinement
     lattice (``refine_pct = 0`` turns it off); ``dtheta_rad``: angular step of the candidate
     sweeps (coarser than the final plans'); ``c_lanes``: sweeps per start used to find ``C``;
-    ``max_combinations``: enumeration bound."""
+    ``max_combinations``: enumeration bound; ``tie_se``: paired standard errors within which
+    candidates count as tied; ``assignment``: ``'bottleneck'`` (the paper's rule: each
+    partition's ranges go to the UAVs by the bottleneck assignment of the times to reach
+    them) or ``'detections'`` (every assignment of UAV classes to ranges scored on the
+    samples)."""
 
     grid_pct: float = 5.0
     refine_pct: float = 1.0
@@ -60,6 +71,16 @@ class PartitionOptions:
     c_lanes: int = 8
     max_combinations: int = 50_000
     tie_se: float = 1.0
+    assignment: str = 'bottleneck'
+
+    def validate(self):
+        if self.assignment not in ASSIGNMENTS:
+            raise ValueError(f"PartitionOptions.assignment: must be one of "
+                             f"{', '.join(ASSIGNMENTS)}, got {self.assignment!r}")
+
+
+#: Rules for giving the ranges of a partition to the UAVs (:class:`PartitionOptions`).
+ASSIGNMENTS = ('bottleneck', 'detections')
 
 
 @dataclass
@@ -224,6 +245,7 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
     """Best split of 0-100 % among ``uavs`` (list of ``(name, speed_mps, radius_m, start_xy)``)
     for a search from ``t_start_s`` to ``t_end_s`` (see the module docstring)."""
     o = options or PartitionOptions()
+    o.validate()
     uavs = list(uavs)
     M = len(uavs)
     if M == 0:
@@ -242,7 +264,22 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         label.append(classes.index(key))
     sw = _Sweeps(curves, classes, float(t_start_s), float(t_end_s), evalset, skip_curves_pct,
                  skip_halfwidth_m, target_speed_max_mps, o, constraint)
-    seqs = sorted(set(itertools.permutations(label)))
+    by_detections = o.assignment == 'detections'
+    seqs = sorted(set(itertools.permutations(label))) if by_detections else [None]
+    owners: dict = {}  # bps -> UAV index of each range (bottleneck rule)
+
+    def bottleneck_seq(bps):
+        """The class of the UAV that the bottleneck assignment of transit times gives each
+        range of ``bps``."""
+        if bps not in owners:
+            cost = np.array([[sw._transit(label[i], bps[m])[0] - t_start_s for m in range(M)]
+                             for i in range(M)])
+            asg = bottleneck_assignment(cost).mapping()
+            owner = [0] * M
+            for i, m in asg.items():
+                owner[m] = i
+            owners[bps] = tuple(owner)
+        return tuple(label[i] for i in owners[bps])
 
     def score(bps, seq):
         union = base.copy()
@@ -254,10 +291,10 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         return float(union.mean())
 
     def evaluate(bp_lists, seq_list):
-        need = [(seq[m], bps[m], bps[m + 1]) for bps in bp_lists for seq in seq_list
-                for m in range(M)]
-        sw.ensure(need)
-        return [(score(bps, seq), bps, seq) for bps in bp_lists for seq in seq_list]
+        pairs = [(bps, seq if seq is not None else bottleneck_seq(bps))
+                 for bps in bp_lists for seq in seq_list]
+        sw.ensure([(seq[m], bps[m], bps[m + 1]) for bps, seq in pairs for m in range(M)])
+        return [(score(bps, seq), bps, seq) for bps, seq in pairs]
 
     g = float(o.grid_pct)
     grid = [round(x, 6) for x in np.arange(g, 100.0 - 1e-9, g)]
@@ -290,7 +327,7 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
                                evaluated=len(evaluated))
     # Local refinement.
     if o.refine_pct > 0 and o.refine_steps > 0:
-        bps, seq = best[1], best[2]
+        bps, seq = best[1], (best[2] if by_detections else None)
         cand = []
         for m in range(1, M):
             lo_lim, hi_lim = bps[m - 1], bps[m + 1]
@@ -324,9 +361,14 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         if ties:
             best = min(ties, key=lambda x: (x[0], x[1]))[2]
     pod, bps, seq = best
-    # Give each segment to a UAV of its class (bottleneck of transit times within the class).
     ranges, c_of = {}, {}
-    for c in set(seq):
+    if not by_detections:
+        # The bottleneck assignment the partition was scored with.
+        for m, i in enumerate(owners[bps]):
+            ranges[uavs[i][0]] = (float(bps[m]), float(bps[m + 1]))
+            c_of[uavs[i][0]] = sw.Cfor.get((label[i], bps[m], bps[m + 1]))
+    # Give each segment to a UAV of its class (bottleneck of transit times within the class).
+    for c in (set(seq) if by_detections else ()):
         segs = [m for m in range(M) if seq[m] == c]
         members = [i for i in range(M) if label[i] == c]
         cost = np.array([[sw._transit(c, bps[m])[0] - t_start_s for m in segs]

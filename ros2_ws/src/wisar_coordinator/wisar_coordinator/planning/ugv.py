@@ -626,6 +626,18 @@ def counts_for(curves, n_ugvs, curves_pct, t_mid_s):
             tuple(int(c) for c in counts[keep]))
 
 
+def eq15_choice(rows, weights=(0.5, 0.5)) -> int:
+    """Eq. 15 over candidate curve counts: sets ``row['B'] = w_T (0.5 T + 0.5 E) + w_S S``
+    on every row (dicts with the raw metrics ``T``, ``E``, ``S`` and the count ``n``), each
+    metric divided by its largest value over the rows, and returns the index of the row of
+    least ``B`` (the smaller ``n`` on ties)."""
+    w_T, w_S = weights
+    mx = {key: max(max(r[key] for r in rows), 1e-12) for key in ('T', 'E', 'S')}
+    for r in rows:
+        r['B'] = w_T * (0.5 * r['T'] / mx['T'] + 0.5 * r['E'] / mx['E']) + w_S * r['S'] / mx['S']
+    return min(range(len(rows)), key=lambda i: (rows[i]['B'], rows[i]['n']))
+
+
 def select_curves(curves, terrain, ugvs, t0_s: float, t_end_s: float, evalset, *,
                   weights=(0.5, 0.5), max_curves: int | None = None, step_s: float = 20.0,
                   grids=None) -> CurveSelection:
@@ -689,11 +701,7 @@ def select_curves(curves, terrain, ugvs, t0_s: float, t_end_s: float, evalset, *
         S = 1.0 - float(found.mean())
         rows.append(dict(n=n, curves_pct=pcts, per_curve=counts, T=T, E=E, S=S,
                          pod=float(found.mean())))
-    w_T, w_S = weights
-    mx = {key: max(max(r[key] for r in rows), 1e-12) for key in ('T', 'E', 'S')}
-    for r in rows:
-        r['B'] = w_T * (0.5 * r['T'] / mx['T'] + 0.5 * r['E'] / mx['E']) + w_S * r['S'] / mx['S']
-    best = min(range(len(rows)), key=lambda i: (rows[i]['B'], rows[i]['n']))
+    best = eq15_choice(rows, weights)
     n, pcts, counts, slots, first = cands[best]
     chosen = {u.name: plans[first + i] for i, u in enumerate(ugvs)}
     return CurveSelection(pcts, counts, slots, chosen, rows)
