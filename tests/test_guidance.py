@@ -91,3 +91,29 @@ def test_at_target():
     assert intercept_time((0.0, 0.0), (1.0, 0.0), 5.0) == 0.0
     (ux, uy), ttg = parallel_navigation((3.0, 4.0), (3.0, 4.0), (1.0, 0.0), 5.0)
     assert ttg == 0.0 and (ux, uy) == (1.0, 0.0)
+
+
+def test_faster_closing_target_is_met_at_the_earlier_time():
+    """A target faster than the UGV but coming its way can be met at two times; eq. 25 then
+    has two positive alphas and parallel navigation takes the larger, the earlier meeting
+    (the minimum-time interception), still satisfying eqs. 23-26."""
+    rng = np.random.default_rng(11)
+    n = 0
+    while n < 40:
+        d = rng.uniform(-600, 600, 2)
+        s = float(rng.uniform(1.0, 5.0))
+        v_t = -d / np.linalg.norm(d) * rng.uniform(1.05, 3.0) * s
+        v_t = v_t + rng.normal(0.0, 0.3 * s, 2)  # mostly closing, a little across
+        if np.hypot(*v_t) <= s * 1.01 or d @ v_t >= 0:
+            continue
+        T = _brute_intercept(tuple(d), tuple(v_t), s)
+        if not math.isfinite(T):
+            continue
+        n += 1
+        (ux, uy), ttg = parallel_navigation((0.0, 0.0), tuple(d), tuple(v_t), s)
+        assert_allclose(ttg, T, rtol=1e-9)
+        assert_allclose(math.hypot(ux, uy), s, rtol=1e-12)
+        dd = v_t - np.array([ux, uy])
+        assert abs(d[0] * dd[1] - d[1] * dd[0]) <= 1e-9 * np.linalg.norm(d) * np.linalg.norm(dd)
+        assert d @ dd < 0
+        assert_allclose(intercept_time(tuple(d), tuple(v_t), s), T, rtol=1e-9)

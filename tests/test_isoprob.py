@@ -104,6 +104,28 @@ def test_0_and_100_percent_enclose_every_sample():
     assert 0.45 < inside < 0.55
 
 
+def test_percentiles_pool_the_samples_nearest_in_bearing():
+    """Step 1 of the builder, unsmoothed, against a plain computation: at each bearing the
+    p-th percentile (numpy's default) of the K samples about it in bearing, K/2 on either
+    side.  The samples reach far further east than west, so a window off its bearing by a
+    few degrees would read other radii."""
+    from wisar_coordinator.isoprob import radial_table
+    rng = np.random.default_rng(12)
+    n, K, nb = 20000, 1000, 72
+    theta = rng.uniform(0.0, 2 * math.pi, n)
+    r = 1000.0 * (1.0 + 0.6 * np.cos(theta)) * rng.uniform(0.5, 1.5, n)
+    ps = np.array([10.0, 50.0, 90.0])
+    got = radial_table(r, theta, ps, nb, K, smooth_bins=0.0)
+    centres = 2 * math.pi * np.arange(nb) / nb
+    expect = np.empty((ps.size, nb))
+    for k, c in enumerate(centres):
+        off = (theta - c + math.pi) % (2 * math.pi) - math.pi  # signed, in [-pi, pi)
+        below = np.flatnonzero(off < 0)[np.argsort(-off[off < 0])][:K // 2]
+        above = np.flatnonzero(off >= 0)[np.argsort(off[off >= 0])][:K - K // 2]
+        expect[:, k] = np.percentile(r[np.concatenate([below, above])], ps)
+    assert_allclose(got, expect, rtol=1e-12)
+
+
 def test_trees_slow_the_curves_on_their_side():
     """Forest everywhere west of the LKP: the western curves are about the forest factor
     (0.8) of the eastern ones, since the targets keep drifting outward."""

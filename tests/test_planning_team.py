@@ -121,14 +121,23 @@ def test_partition_maximises_sample_detections(curves):
     ev = make_eval_set(sc.target.model, None, curves, t0, t1, 300, 10.0,
                        np.random.default_rng(5))
     uavs = [('fast', 60.0, 30.0, (0.0, 0.0)), ('slow', 15.0, 30.0, (0.0, 0.0))]
+    # The paper's rule: each split's ranges go by the bottleneck of the reach times, so the
+    # slow UAV (which needs longer to reach any curve past the LKP) takes the inner range.
     opts = PartitionOptions(grid_pct=10.0, refine_pct=0.0, tie_se=0.0)
+    paper = optimise_partition(curves, uavs, t0, t1, ev, target_speed_max_mps=1.39,
+                               options=opts)
+    assert paper.success and paper.evaluated == 9
+    assert paper.ranges['slow'][0] == 0.0 and paper.ranges['fast'][1] == 100.0
+    assert paper.pod >= max(p for p, _ in paper.best)
+    # Scoring every assignment of every split on the samples (the option) does no worse.
+    opts = dataclasses.replace(opts, assignment='detections')
     res = optimise_partition(curves, uavs, t0, t1, ev, target_speed_max_mps=1.39, options=opts)
     assert res.success
     (a1, b1), (a2, b2) = sorted(res.ranges.values())
     assert a1 == 0.0 and b1 == a2 and b2 == 100.0
     # The best score beats every other grid split it was compared with (tie_se = 0).
-    assert res.pod >= max(p for p, _ in res.best)
-    assert res.evaluated >= 2 * 9
+    assert res.pod >= max(p for p, _ in res.best) and res.pod >= paper.pod
+    assert res.evaluated == 2 * 9
 
     def pod(ranges):
         trajs = []
@@ -239,3 +248,24 @@ def test_replan_of_planned_ranges_uses_the_bottleneck_assignment(curves, flat):
         bad = dataclasses.replace(FAST, partition=dataclasses.replace(FAST.partition,
                                                                        assignment='nearest'))
         plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=bad)
+
+
+def test_am2_heads_for_the_belief_mass_it_can_cover(flat):
+    """AM-2 moves where its footprint covers the most belief mass: 600 s after the target
+    left an LKP 1.5 km away (bearing 1 rad), the particles are within about 0.5 km of it, so
+    of the 16 headings only those within about 16 degrees of the LKP's bearing sweep any of
+    them over the 2 km look-ahead; the UAV's first move is one of them, and it then stays
+    over the mass (the particles it covers lose their weight)."""
+    lkp = (1500.0 * math.cos(1.0), 1500.0 * math.sin(1.0))
+    curves = analytic_curves(t_max_s=2000.0).with_origin(lkp)
+    sc = _scenario(n_uav=1, n_ugv=0, t0=600.0, t1=900.0)
+    plan = plan_team(sc, curves, flat, method='am2', options=FAST)
+    assert plan.success
+    tr = plan.trajectories['uav_1']
+    first = tr.position_at(sc.start_s + 10.0) - tr.xy[0]
+    heading = math.atan2(first[1], first[0])
+    assert abs(heading - 1.0) < math.radians(16.0)
+    # Afterwards it searches about the LKP, where the particles are.
+    late = tr.position_at(np.linspace(700.0, 900.0, 21))
+    assert np.all(np.hypot(*(late - np.asarray(lkp)).T) < 900.0)
+    assert plan.info['belief_mass_left'] < 0.9
