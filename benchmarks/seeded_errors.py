@@ -177,6 +177,9 @@ SEEDS = [
          'for a faster, closing target', DEC,
          one('return dd / (math.sqrt(disc) - dv)', 'return dd / (-math.sqrt(disc) - dv)'),
          T_GUI),
+    Seed('intercept-flat-speed', 'eq. 17, Sec. 4.2.1', 'interceptor ignores the slope',
+         'wisar_agents/ugv.py', one('speed = speed * max(f, 1e-3)', 'speed = speed * 1.0'),
+         T_BEH),
     Seed('dispatch-distance', 'Sec. 4.2.1', 'closest UGV by distance, not travel time', DEC,
          one('tt = self.travel_time_s(n, x, p_next, v)',
              'tt = math.hypot(p_next[0] - x[0], p_next[1] - x[1])'), T_BEH),
@@ -297,7 +300,7 @@ def main(argv=None):
     ap.add_argument('--only', help='comma-separated seed names')
     ap.add_argument('--rev', help='run on the code and tests of this git revision')
     ap.add_argument('--check', action='store_true', help='only check that the edits apply')
-    ap.add_argument('--timeout-s', type=float, default=900.0)
+    ap.add_argument('--timeout-s', type=float, default=300.0)
     ap.add_argument('--log-dir', type=Path, help='keep each run\'s pytest output here')
     args = ap.parse_args(argv)
     seeds = SEEDS

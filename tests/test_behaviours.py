@@ -109,6 +109,33 @@ def test_interception_time_is_the_analytic_minimum():
     assert abs((t_meet - t_start) - T) / T < 0.01
 
 
+def test_interceptor_is_slowed_by_the_slope_along_its_heading():
+    """Eq. 17's speed model in the interception (Section 4.2.1): on the plane h = 0.12 x the
+    UGV heading for a target up the slope moves v exp(-4 s) per second, s the slope along
+    its heading; heading down a gentle slope it keeps its full speed."""
+    from wisar_msgs_py.terrain import Terrain
+    base = Terrain.flat(12000, 20)
+    xs, _ = base.cell_centres()
+    elev = np.broadcast_to(0.12 * xs[None, :], base.elevation_m.shape)
+    plane = Terrain(base.origin_xy, 20, elev, base.trees, base.obstacles)
+    ctx = context(small_scenario(uavs=1, ugvs=1), terrain=plane)
+    for goal, uphill in (((1500.0, 400.0), True), ((-1500.0, 400.0), False)):
+        ugv = UgvBehaviour(ctx.spec('ugv_1'), ctx)
+        ugv.step(Observation('ugv_1', 0, ctx.time_of(0)),
+                 [Command('ugv_1', 0, 'plan', plan=hold(ctx, (0.0, 0.0)))])
+        cmds = [Command('ugv_1', 0, 'intercept', uav='uav_1',
+                        sighting=Sighting(goal, (0.0, 0.0)))]
+        for k in range(1, 20):
+            pos = ugv.position
+            rep = ugv.step(Observation('ugv_1', k, ctx.time_of(k)), cmds)
+            cmds = []
+            step = np.asarray(rep.next_position) - np.asarray(pos)
+            slope = 0.12 * step[0] / np.hypot(*step)
+            f = math.exp(-4.0 * slope) if uphill else 1.0
+            assert (slope > 0) == uphill
+            assert_allclose(np.hypot(*step), 5.0 * f * ctx.dt_s, rtol=1e-9)
+
+
 def test_ugv_search_mode_follows_its_plan_exactly():
     ctx = context(small_scenario(uavs=1, ugvs=1))
     plan = circle(ctx, 2000.0, 5.0)

@@ -104,6 +104,23 @@ def test_fixed_split_and_bottleneck_replan(curves, flat):
         assert_allclose(re.trajectories[n].xy[0], pos[n])
 
 
+def test_fixed_ranges_replan_minimises_the_longest_reach_not_the_total(curves, flat):
+    """Two UAVs out near the 80-85 % curves and one near the LKP: the least total reach
+    time (uav_1 -> 40-75 %, uav_2 -> 75-100 %: 32.2 s for the longest) is not the least
+    longest reach (uav_1 -> 75-100 %, uav_2 -> 40-75 %: 29.7 s), which is the paper's."""
+    ranges = ((0.0, 40.0), (40.0, 75.0), (75.0, 100.0))
+    sc = _scenario(n_uav=3, n_ugv=0, uav_ranges_pct=ranges)
+    t = 4000.0
+    pos = {'uav_1': tuple(curves.point(5.393, t, 85.2)),
+           'uav_2': tuple(curves.point(2.872, t, 81.6)),
+           'uav_3': tuple(curves.point(0.793, t, 13.6))}
+    re = plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=FAST)
+    chosen, best = _bottleneck_check(curves, re, pos, t)
+    assert chosen == pytest.approx(best, rel=1e-9)
+    assert re.uav_ranges_pct == {'uav_1': ranges[2], 'uav_2': ranges[1], 'uav_3': ranges[0]}
+    assert re.info['uav_assignment_bottleneck_s'] == pytest.approx(best, rel=1e-9)
+
+
 def test_ugv_replan_goes_to_the_nearer_curve(curves, flat):
     sc = _scenario(n_uav=0, n_ugv=2, ugv_curves_pct=(20.0, 80.0), ugv_per_curve=(1, 1))
     t = 4000.0

@@ -144,6 +144,25 @@ def test_segments_of_an_observed_walk_match_the_model_record():
     assert abs(mle_sigma_theta(obs.deviations_rad).sigma_theta_rad - SIGMA) / SIGMA < 0.1
 
 
+def test_deviations_are_measured_from_the_bearing_from_the_lkp():
+    """Eq. 1 draws each heading about the bearing of the leg's start from the LKP, so eq. 28
+    is fitted to heading minus that bearing: a track whose legs deviate by known angles from
+    it gives back exactly those angles."""
+    lkp = np.array([100.0, -50.0])
+    dev = np.array([0.3, -0.5, 0.9, -0.2, 0.6, -1.1])
+    p = np.array([2100.0, 450.0])
+    pts = [p]
+    for d in dev:
+        b = math.atan2(*(p - lkp)[::-1])
+        u = np.array([math.cos(b + d), math.sin(b + d)])
+        pts.extend(p + 0.8 * (j + 1) * u for j in range(60))
+        p = pts[-1]
+    xy = np.asarray(pts)
+    seg = extract_segments(np.arange(xy.shape[0], dtype=float), xy, lkp)
+    assert_allclose(seg.deviations_rad, dev, atol=1e-9)
+    assert_allclose(seg.lengths_m, 48.0, atol=1e-6)
+
+
 def test_estimate_motion_falls_back_to_prior_on_short_tracks():
     t = np.arange(0.0, 40.0)
     xy = np.stack([1000 + 0.7 * t, 500 + 0.0 * t], axis=1)
