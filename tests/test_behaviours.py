@@ -126,10 +126,9 @@ def test_interceptor_is_slowed_by_the_slope_along_its_heading():
         cmds = [Command('ugv_1', 0, 'intercept', uav='uav_1',
                         sighting=Sighting(goal, (0.0, 0.0)))]
         for k in range(1, 20):
-            pos = ugv.position
             rep = ugv.step(Observation('ugv_1', k, ctx.time_of(k)), cmds)
             cmds = []
-            step = np.asarray(rep.next_position) - np.asarray(pos)
+            step = np.asarray(rep.next_position) - np.asarray(rep.position)
             slope = 0.12 * step[0] / np.hypot(*step)
             f = math.exp(-4.0 * slope) if uphill else 1.0
             assert (slope > 0) == uphill
