@@ -507,7 +507,8 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
     tau = np.zeros(picks.size)
     for _ in range(5):
         px, py = ops.point(picks, t0 + tau, np.full(picks.size, o.curve_pct))
-        tau = g.time_to((x0, y0), np.stack([px, py], axis=-1))
+        reached = np.stack([px, py], axis=-1)  # the points whose travel times tau are
+        tau = g.time_to((x0, y0), reached)
         tau = np.where(np.isfinite(tau), tau, np.inf)
         if not np.isfinite(tau).any():
             break
@@ -518,6 +519,11 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
     k = int(np.argmin(tau))
     px, py = ops.point(picks[k:k + 1], np.array([t0 + tau[k]]), np.array([o.curve_pct]))
     goal = (float(px[0]), float(py[0]))
+    on_goal = True
+    if not np.isfinite(g.time_to((x0, y0), np.asarray([goal]))[0]):
+        # The curve has moved into an obstacle (or out of the window) by the arrival time:
+        # go to the point whose travel time was found, just inside the curve, instead.
+        goal, on_goal = (float(reached[k, 0]), float(reached[k, 1])), False
     xy, dt = g.path((x0, y0), goal)
     scale = (float(tau[k]) / dt[-1]) if dt[-1] > 0 else 1.0
     t_hit = t0 + float(tau[k])
@@ -530,7 +536,7 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
         tr = Trajectory(t0 + dt * scale, xy)
         ln.add(o.t_end_s, tr.position_at(o.t_end_s), False)
     else:
-        ln.add(t_hit, goal, True)
+        ln.add(t_hit, goal, on_goal)
     ln.detours.append((float(t0), float(min(t_hit, o.t_end_s))))
     return True
 
