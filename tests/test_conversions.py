@@ -252,9 +252,18 @@ def test_heartbeat_round_trip():
     hb = C.heartbeat('uav_3', 'failsafe', ready=True, k=42)
     assert hb.level == hb.OK
     assert C.heartbeat_info(hb) == {'name': 'uav_3', 'state': 'failsafe', 'ready': True,
-                                    'k': 42}
-    hb = C.heartbeat('coordinator', 'starting', ready=False)
+                                    'k': 42, 'busy': False}
+    hb = C.heartbeat('coordinator', 'starting', ready=False, busy=True)
     assert hb.level == hb.WARN and C.heartbeat_info(hb)['k'] is None
+    assert C.heartbeat_info(hb)['busy'] is True
+    # not a node's heartbeat: refused, naming the field
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    with pytest.raises(C.MessageError, match=r'heartbeat.name: must be .uav_3., got .uav_9.'):
+        C.heartbeat_info(C.heartbeat('uav_9', 'running', ready=True), 'uav_3')
+    for key, value in (('k', 'NaN'), ('k', '1.5'), ('ready', 'yes'), ('busy', '1')):
+        bad = DiagnosticStatus(name='uav_9', values=[KeyValue(key=key, value=value)])
+        with pytest.raises(C.MessageError, match=f'heartbeat.values.{key}: '):
+            C.heartbeat_info(bad)
 
 
 # ------------------------------------------------------------------------------- terrain, curves

@@ -47,7 +47,8 @@ def edit(path, value, doc=None):
 
 
 def test_shipped_scenarios_load_and_match_the_paper():
-    assert scenario_names() == ['example1', 'example2', 'example3', 'table1', 'table3']
+    assert scenario_names() == ['example1', 'example2', 'example3', 'geo_example', 'table1',
+                                'table3']
     for name in scenario_names():
         sc = load_scenario(name)
         assert sc.name == name and sc.start_s < sc.end_s
@@ -109,7 +110,7 @@ BAD = [
     # (what, document, key named, words of the problem)
     ('unknown top key', edit('colour', 'red'), 'colour', 'unknown key'),
     ('unknown nested key', edit('target.speed_mps', 1.0), 'target.speed_mps', 'unknown key'),
-    ('unknown fleet key', edit('team.uavs.altitude_m', 80), 'team.uavs.altitude_m',
+    ('unknown fleet key', edit('team.uavs.battery_wh', 80), 'team.uavs.battery_wh',
      'unknown key'),
     ('key of another terrain kind', edit('terrain.tree_fraction', 0.2),
      'terrain.tree_fraction', 'unknown key for kind flat'),

@@ -11,6 +11,8 @@ Everything that crosses a process boundary in a ROS run is converted here, and n
 * :class:`~wisar_msgs_py.terrain.Terrain` -> ``nav_msgs/OccupancyGrid`` layers;
 * :class:`~wisar_coordinator.curves.IsoCurves` -> ``visualization_msgs/MarkerArray``;
 * :class:`~wisar_msgs_py.types.Event` <-> ``std_msgs/String`` (one JSON object);
+* ``map``-frame positions of a geo-referenced scenario <-> ``sensor_msgs/NavSatFix``
+  (:class:`GeoFixer`);
 * the step records (:class:`~wisar_msgs_py.mission.Observation`, ``Command``, ``Report``)
   <-> a *record* (``std_msgs/String`` JSON: the plain fields) plus *attachments*: every
   sighting or identification as a ``nav_msgs/Odometry`` and every plan as a ``nav_msgs/Path``,
@@ -38,7 +40,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, NavSatFix, NavSatStatus
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -550,12 +552,18 @@ def decode_commands_for(batch: CommandBatch, vehicle: str, odoms: Sequence, path
 
 class Attachments:
     """Attachment messages of one topic, kept by header stamp in arrival order until their
-    record takes them (reliable topics keep one writer's order)."""
+    record takes them (reliable topics keep one writer's order).  ``check``: the decoder of
+    the topic's messages, run on arrival, so that a malformed one (NaN, another frame) is
+    refused there (:meth:`add` raises MessageError) and can never take the place of the
+    record's own attachment."""
 
-    def __init__(self):
+    def __init__(self, check=None):
         self._by: dict[int, list] = {}
+        self._check = check
 
     def add(self, msg) -> int:
+        if self._check is not None:
+            self._check(msg)
         ns = stamp_to_ns(msg.header.stamp)
         self._by.setdefault(ns, []).append(msg)
         return ns
@@ -594,34 +602,61 @@ def event_to_string(ev: Event) -> String:
     return String(data=json.dumps(d, separators=(', ', ': '), allow_nan=False))
 
 
-def string_to_event(msg: String) -> Event:
+def string_to_event(msg: String, known_vehicles=None) -> Event:
+    """An event of ``/search/events`` (MessageError for bad JSON, an unknown type, a time
+    that is not finite, or a ``uav``/``ugv``/``vehicle``/``vehicles`` field naming a vehicle
+    outside ``known_vehicles``)."""
     d = loads(msg.data, 'event')
     try:
-        return Event.from_dict(d)
+        ev = Event.from_dict(d)
     except (KeyError, ValueError, TypeError) as exc:
         raise MessageError(f'event: {exc}') from None
+    for key in ('uav', 'ugv', 'vehicle'):
+        if ev.fields.get(key) is not None:
+            check_vehicle(ev.fields[key], known_vehicles, f'event.{key}')
+    names = ev.fields.get('vehicles', [])
+    if not isinstance(names, list):
+        raise MessageError('event.vehicles: must be a list')
+    for i, n in enumerate(names):
+        check_vehicle(n, known_vehicles, f'event.vehicles[{i}]')
+    return ev
 
 
 # ============================================================================ heartbeat
 def heartbeat(name: str, state: str, *, ready: bool, k: int | None = None,
-              hardware_id: str = '') -> DiagnosticStatus:
+              busy: bool = False, hardware_id: str = '') -> DiagnosticStatus:
     """A node's heartbeat: ``level`` OK when ready, WARN otherwise; ``message`` its state
-    (``starting``, ``ready``, ``failsafe_hold`` ...); ``values`` the step it is at."""
+    (``starting``, ``ready``, ``running``, ``failsafe``, ``world_silent``, ``done``);
+    ``values``: ``ready``, ``k`` (the last step it ran) and ``busy`` (inside a long
+    computation: a re-plan, or construction)."""
     msg = DiagnosticStatus()
     msg.level = DiagnosticStatus.OK if ready else DiagnosticStatus.WARN
     msg.name = name
     msg.message = state
     msg.hardware_id = hardware_id or name
     msg.values = [KeyValue(key='ready', value='true' if ready else 'false'),
-                  KeyValue(key='k', value='' if k is None else str(int(k)))]
+                  KeyValue(key='k', value='' if k is None else str(int(k))),
+                  KeyValue(key='busy', value='true' if busy else 'false')]
     return msg
 
 
-def heartbeat_info(msg: DiagnosticStatus) -> dict:
+def heartbeat_info(msg: DiagnosticStatus, expect_name: str | None = None,
+                   where: str = 'heartbeat') -> dict:
+    """The fields of a heartbeat (MessageError for one that is not a node's heartbeat:
+    another ``name`` than ``expect_name``, a ``ready`` or ``busy`` that is not true/false,
+    a ``k`` that is not a whole number)."""
+    if expect_name is not None and msg.name != expect_name:
+        raise MessageError(f'{where}.name: must be {expect_name!r}, got {msg.name!r}')
     vals = {kv.key: kv.value for kv in msg.values}
+    for key in ('ready', 'busy'):
+        if vals.get(key, 'false') not in ('true', 'false'):
+            raise MessageError(f'{where}.values.{key}: must be true or false, '
+                               f'got {vals[key]!r}')
     k = vals.get('k', '')
+    if k and not (k.lstrip('-').isdigit() and len(k) < 19):
+        raise MessageError(f'{where}.values.k: must be a whole number, got {k!r}')
     return {'name': msg.name, 'state': msg.message, 'ready': vals.get('ready') == 'true',
-            'k': int(k) if k.lstrip('-').isdigit() else None}
+            'k': int(k) if k else None, 'busy': vals.get('busy') == 'true'}
 
 
 # ============================================================================ terrain
@@ -765,3 +800,60 @@ def curves_to_markers(curves, t_s: float, percentiles: Sequence[float], *,
         markers.append(m)
     out.markers = markers
     return out
+
+
+# ============================================================================ the earth
+class GeoFixer:
+    """``sensor_msgs/NavSatFix`` of ``map``-frame positions of a geo-referenced scenario.
+
+    ``origin``: the scenario's :class:`~wisar_msgs_py.geo.GeoOrigin`; ``terrain``: its
+    terrain (for the altitude; None: flat at 0 m); ``altitude_m``: a UAV's flight altitude
+    above ``home_xy`` (its take-off point), None for a ground vehicle, whose altitude is the
+    ground's.  The altitude is in the elevation raster's vertical datum (usually mean sea
+    level), not above the WGS84 ellipsoid as NavSatFix asks: the difference, the geoid
+    height, is tens of metres and map displays do not use it.  The status is a GPS fix and
+    the covariance unknown (a simulated vehicle knows its position exactly)."""
+
+    def __init__(self, origin, frame_id: str, *, terrain=None, altitude_m=None,
+                 home_xy=(0.0, 0.0)):
+        self.proj = origin.projection()
+        self.frame_id = frame_id
+        self.terrain = terrain
+        self.altitude_m = altitude_m
+        self.home_ground_m = self._ground(home_xy)
+
+    def _ground(self, xy) -> float:
+        return 0.0 if self.terrain is None else float(self.terrain.elevation(np.asarray(xy)))
+
+    def fix(self, xy, t_s: float) -> NavSatFix:
+        x, y = _xy(xy, 'position')
+        lon, lat = self.proj.to_lonlat(x, y)
+        alt = (self._ground((x, y)) if self.altitude_m is None
+               else self.home_ground_m + float(self.altitude_m))
+        msg = NavSatFix()
+        msg.header.stamp = to_stamp(t_s)
+        msg.header.frame_id = self.frame_id
+        msg.status.status = NavSatStatus.STATUS_FIX
+        msg.status.service = NavSatStatus.SERVICE_GPS
+        msg.latitude = float(lat)
+        msg.longitude = float(lon)
+        msg.altitude = alt
+        msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+        return msg
+
+    def position(self, msg: NavSatFix, where: str = 'fix') -> tuple[float, float]:
+        """The ``map``-frame position of a NavSatFix (validated)."""
+        lat = _finite(msg.latitude, f'{where}.latitude')
+        lon = _finite(msg.longitude, f'{where}.longitude')
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise MessageError(f'{where}: ({lat:g}, {lon:g}) is not a latitude/longitude')
+        if msg.status.status < NavSatStatus.STATUS_FIX:
+            raise MessageError(f'{where}.status: no fix ({msg.status.status})')
+        x, y = self.proj.to_map(lon, lat)
+        return float(x), float(y)
+
+
+def origin_fix(origin, terrain=None, *, stamp_s: float = 0.0) -> NavSatFix:
+    """The ``map`` frame's origin (the LKP) as a NavSatFix in the ``map`` frame, at the
+    ground's elevation there."""
+    return GeoFixer(origin, FRAME_MAP, terrain=terrain).fix((0.0, 0.0), stamp_s)
