@@ -104,6 +104,23 @@ def test_fixed_split_and_bottleneck_replan(curves, flat):
         assert_allclose(re.trajectories[n].xy[0], pos[n])
 
 
+def test_fixed_ranges_replan_minimises_the_longest_reach_not_the_total(curves, flat):
+    """Two UAVs out near the 80-85 % curves and one near the LKP: the least total reach
+    time (uav_1 -> 40-75 %, uav_2 -> 75-100 %: 32.2 s for the longest) is not the least
+    longest reach (uav_1 -> 75-100 %, uav_2 -> 40-75 %: 29.7 s), which is the paper's."""
+    ranges = ((0.0, 40.0), (40.0, 75.0), (75.0, 100.0))
+    sc = _scenario(n_uav=3, n_ugv=0, uav_ranges_pct=ranges)
+    t = 4000.0
+    pos = {'uav_1': tuple(curves.point(5.393, t, 85.2)),
+           'uav_2': tuple(curves.point(2.872, t, 81.6)),
+           'uav_3': tuple(curves.point(0.793, t, 13.6))}
+    re = plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=FAST)
+    chosen, best = _bottleneck_check(curves, re, pos, t)
+    assert chosen == pytest.approx(best, rel=1e-9)
+    assert re.uav_ranges_pct == {'uav_1': ranges[2], 'uav_2': ranges[1], 'uav_3': ranges[0]}
+    assert re.info['uav_assignment_bottleneck_s'] == pytest.approx(best, rel=1e-9)
+
+
 def test_ugv_replan_goes_to_the_nearer_curve(curves, flat):
     sc = _scenario(n_uav=0, n_ugv=2, ugv_curves_pct=(20.0, 80.0), ugv_per_curve=(1, 1))
     t = 4000.0
@@ -121,14 +138,23 @@ def test_partition_maximises_sample_detections(curves):
     ev = make_eval_set(sc.target.model, None, curves, t0, t1, 300, 10.0,
                        np.random.default_rng(5))
     uavs = [('fast', 60.0, 30.0, (0.0, 0.0)), ('slow', 15.0, 30.0, (0.0, 0.0))]
+    # The paper's rule: each split's ranges go by the bottleneck of the reach times, so the
+    # slow UAV (which needs longer to reach any curve past the LKP) takes the inner range.
     opts = PartitionOptions(grid_pct=10.0, refine_pct=0.0, tie_se=0.0)
+    paper = optimise_partition(curves, uavs, t0, t1, ev, target_speed_max_mps=1.39,
+                               options=opts)
+    assert paper.success and paper.evaluated == 9
+    assert paper.ranges['slow'][0] == 0.0 and paper.ranges['fast'][1] == 100.0
+    assert paper.pod >= max(p for p, _ in paper.best)
+    # Scoring every assignment of every split on the samples (the option) does no worse.
+    opts = dataclasses.replace(opts, assignment='detections')
     res = optimise_partition(curves, uavs, t0, t1, ev, target_speed_max_mps=1.39, options=opts)
     assert res.success
     (a1, b1), (a2, b2) = sorted(res.ranges.values())
     assert a1 == 0.0 and b1 == a2 and b2 == 100.0
     # The best score beats every other grid split it was compared with (tie_se = 0).
-    assert res.pod >= max(p for p, _ in res.best)
-    assert res.evaluated >= 2 * 9
+    assert res.pod >= max(p for p, _ in res.best) and res.pod >= paper.pod
+    assert res.evaluated == 2 * 9
 
     def pod(ranges):
         trajs = []
@@ -193,3 +219,70 @@ def test_am2_belief_steers_to_unsearched_mass(curves, flat):
     # It leaves the LKP for where the targets are (the curves are 0.15-1.05 m/s * t out).
     r = np.hypot(*tr.xy.T)
     assert np.median(r[len(r) // 2:]) > 0.15 * 3600
+
+
+def _bottleneck_check(curves, plan, pos, t, speed=50.0):
+    """The plan's UAV-to-range assignment against brute force over every permutation of
+    the same ranges: (its longest time to reach the first curve of its range, the best)."""
+    names = sorted(pos)
+    ranges = [plan.uav_ranges_pct[n] for n in names]
+    cost = np.array([[transit(curves, pos[n], t, a, speed)[0] for a, _ in ranges]
+                     for n in names])
+    best = min(max(cost[i, p[i]] for i in range(len(names)))
+               for p in itertools.permutations(range(len(names))))
+    return float(np.max(np.diag(cost))), float(best)
+
+
+def test_replan_of_planned_ranges_uses_the_bottleneck_assignment(curves, flat):
+    """Section 4.3: UAVs halted mid-search are given the ranges of the re-planned partition
+    so that the longest time any of them needs to reach its range is least (the linear
+    bottleneck assignment), checked against brute force over all assignments of the same
+    ranges.  Scattered UAVs, ranges not fixed by the scenario."""
+    sc = _scenario(n_uav=3, n_ugv=0)
+    assert sc.team.uav_ranges_pct is None
+    t = 4000.0
+    pos = {'uav_1': tuple(curves.point(0.4, t, 92.0)), 'uav_2': tuple(curves.point(2.5, t, 8.0)),
+           'uav_3': tuple(curves.point(4.4, t, 55.0))}
+    re = plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=FAST)
+    assert re.success, re.message
+    _check_window(re, pos, t, 4500.0)
+    spans = sorted(re.uav_ranges_pct.values())
+    assert spans[0][0] == 0.0 and spans[-1][1] == 100.0
+    assert all(a[1] == b[0] for a, b in zip(spans[:-1], spans[1:]))
+    chosen, best = _bottleneck_check(curves, re, pos, t)
+    assert chosen == pytest.approx(best, rel=1e-9, abs=1e-6)
+    # The UAV out near the 92 % curve takes the outer range, the one near the LKP the inner.
+    assert re.uav_ranges_pct['uav_1'][1] == 100.0 and re.uav_ranges_pct['uav_2'][0] == 0.0
+    for n in pos:
+        assert_allclose(re.trajectories[n].xy[0], pos[n])
+    # The sample-detection rule remains an option; its assignment is checked the same way
+    # only for being a valid split (it need not be bottleneck-optimal).
+    det = dataclasses.replace(FAST, partition=dataclasses.replace(FAST.partition,
+                                                                   assignment='detections'))
+    alt = plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=det)
+    assert alt.success and sorted(alt.uav_ranges_pct.values())[-1][1] == 100.0
+    with pytest.raises(ValueError, match='assignment'):
+        bad = dataclasses.replace(FAST, partition=dataclasses.replace(FAST.partition,
+                                                                       assignment='nearest'))
+        plan_team(sc, curves, flat, t_start_s=t, positions=pos, options=bad)
+
+
+def test_am2_heads_for_the_belief_mass_it_can_cover(flat):
+    """AM-2 moves where its footprint covers the most belief mass: 600 s after the target
+    left an LKP 1.5 km away (bearing 1 rad), the particles are within about 0.5 km of it, so
+    of the 16 headings only those within about 16 degrees of the LKP's bearing sweep any of
+    them over the 2 km look-ahead; the UAV's first move is one of them, and it then stays
+    over the mass (the particles it covers lose their weight)."""
+    lkp = (1500.0 * math.cos(1.0), 1500.0 * math.sin(1.0))
+    curves = analytic_curves(t_max_s=2000.0).with_origin(lkp)
+    sc = _scenario(n_uav=1, n_ugv=0, t0=600.0, t1=900.0)
+    plan = plan_team(sc, curves, flat, method='am2', options=FAST)
+    assert plan.success
+    tr = plan.trajectories['uav_1']
+    first = tr.position_at(sc.start_s + 10.0) - tr.xy[0]
+    heading = math.atan2(first[1], first[0])
+    assert abs(heading - 1.0) < math.radians(16.0)
+    # Afterwards it searches about the LKP, where the particles are.
+    late = tr.position_at(np.linspace(700.0, 900.0, 21))
+    assert np.all(np.hypot(*(late - np.asarray(lkp)).T) < 900.0)
+    assert plan.info['belief_mass_left'] < 0.9
