@@ -92,7 +92,7 @@ class Observer:
 
     def watch_heartbeat(self, name):
         """Follow ``name``'s heartbeat: ``states[name]`` its latest state, ``history[name]``
-        every ``(monotonic time, state, k)`` received."""
+        every ``(monotonic time, state, k, busy)`` received."""
         import time
         from diagnostic_msgs.msg import DiagnosticStatus
         self.history.setdefault(name, [])
@@ -100,7 +100,7 @@ class Observer:
         def on_beat(m, n=name):
             info = self._hb(m)
             self.states[n] = info['state']
-            self.history[n].append((time.monotonic(), info['state'], info['k']))
+            self.history[n].append((time.monotonic(), info['state'], info['k'], info['busy']))
 
         self.node.create_subscription(DiagnosticStatus, self.T.heartbeat_topic(name), on_beat,
                                       self.T.QOS_HEARTBEAT.profile())
@@ -123,6 +123,13 @@ class Observer:
 
     def until(self, predicate, timeout_s, what):
         return rosproc.spin_until(self.executor, predicate, timeout_s, what)
+
+    def until_exit(self, child, timeout_s) -> int:
+        """Wait for ``child`` to exit, spinning (so that what the run says meanwhile is
+        heard); its exit code."""
+        self.until(lambda: not child.running(), timeout_s, f'{child.name} to exit\n'
+                   f'{child.describe()}')
+        return child.returncode
 
     def event(self, type_, **fields):
         for e in self.events:

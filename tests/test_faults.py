@@ -95,14 +95,14 @@ def test_world_stalled_for_5_s_changes_nothing(procs, tmp_path, ros_node, ros_ex
     t_stop = time.monotonic()
     obs.until(lambda: time.monotonic() > t_stop + 5, 10, 'five seconds')
     os.kill(pids['world'], signal.SIGCONT)
-    assert child.wait_exit(START_S + 60) == 0, child.describe()
+    assert obs.until_exit(child, START_S + 60) == 0, child.describe()
     s = teamproc.summary(out)
     assert s['status'] == 'completed' and s['lost'] == []
     assert [e['type'] for e in s['events']] == [e.type for e in ref]
     assert s['events'] == [e.to_dict() for e in ref]
     # the others saw the world go silent, said so, and went on when it came back
     for n in ('coordinator', 'uav_1'):
-        states = [st for t, st, _ in obs.history[n] if t > t_stop]
+        states = [st for t, st, _, _ in obs.history[n] if t > t_stop]
         assert 'world_silent' in states, (n, states)
         after = states[states.index('world_silent'):]
         assert {'running', 'done'} & set(after), (n, states)
@@ -128,10 +128,14 @@ def test_vehicle_stuck_in_a_computation_is_declared_stalled(procs, tmp_path, ros
     t_hang = time.monotonic()
     lost = obs.until(lambda: obs.event('agent_lost', vehicle='uav_2'), 60,
                      'uav_2 to be declared lost')
-    print(f'uav_2 declared lost {time.monotonic() - t_hang:.2f} s after its step hung')
+    t_lost = time.monotonic()
+    print(f'uav_2 declared lost {t_lost - t_hang:.2f} s after its step hung')
     assert lost['reason'] == 'stalled'
-    # it was beating all along: busy, never silent
-    assert any(st == 'running' for t, st, _ in obs.history['uav_2'] if t > t_hang + 3)
+    # it was beating all along, busy, long after a heartbeat timeout: never silent
+    obs.until(lambda: any(t > t_lost + 2 for t, *_ in obs.history['uav_2']), 30,
+              'uav_2 to beat on')
+    late = [b for t, _, _, b in obs.history['uav_2'] if t > t_hang + 2]
+    assert late and all(late), late
     replan = obs.until(lambda: obs.event('replan', reason='agent_lost'), 120, 'the re-plan')
     assert 'uav_2' not in replan['vehicles']
     t_lost = lost['t']
@@ -186,7 +190,7 @@ def test_stopped_vehicle_is_lost_then_rejoins(procs, tmp_path, ros_node, ros_exe
     # it steps again: its heartbeat's step goes past the rejoin
     k_back = round(back['t'] - 8000.0)
     obs.until(lambda: any(k is not None and k > k_back + 10
-                          for _, _, k in obs.history['uav_2']), 60, 'uav_2 to step again')
+                          for _, _, k, _ in obs.history['uav_2']), 60, 'uav_2 to step again')
     obs.until(lambda: obs.clock and obs.clock[-1] > back['t'] + 60 or not child.running(), 120,
               'the search to go on')
     assert child.running(), child.describe()

@@ -640,6 +640,10 @@ def counts_for(curves, n_ugvs, curves_pct, t_mid_s):
             tuple(int(c) for c in counts[keep]))
 
 
+#: Rides planned and scored together when :func:`select_curves` compares its candidates.
+SELECT_BATCH_LANES = 256
+
+
 def eq15_choice(rows, weights=(0.5, 0.5)) -> int:
     """Eq. 15 over candidate curve counts: sets ``row['B'] = w_T (0.5 T + 0.5 E) + w_S S``
     on every row (dicts with the raw metrics ``T``, ``E``, ``S`` and the count ``n``), each
@@ -676,46 +680,50 @@ def select_curves(curves, terrain, ugvs, t0_s: float, t_end_s: float, evalset, *
     n_max = min(n_g, max_curves or n_g)
     t_mid = 0.5 * (t0_s + t_end_s)
     cands = []
-    problems = []
     for n in range(1, n_max + 1):
         pcts, counts = counts_for(curves, n_g, mid_quantiles(n), t_mid)
         if any(pcts == c[1] for c in cands):
             continue
         slots, _ = assign_slots(curves, terrain, ugvs, t0_s, pcts, counts, grids=grids)
-        first = len(problems)
-        for u in ugvs:
-            p, b = slots[u.name]
-            problems.append((u.start, t0_s, UgvCurveOptions(
-                speed_mps=u.speed_mps, radius_m=u.radius_m, curve_pct=p, t_end_s=t_end_s,
-                join_bearing_rad=b, step_s=step_s)))
-        cands.append((n, pcts, counts, slots, first))
-    plans = plan_ugv_curves(curves, terrain, problems, grids=grids)
-    trajs = [r.trajectory for r in plans]
-    radii = [o.radius_m for _, _, o in problems]
-    k = evalset.detections(trajs, radii, np.zeros(len(trajs), bool))
+        cands.append((n, pcts, counts, slots))
     ts = evalset.times
     sub = slice(None, None, max(1, int(round(60.0 / max(ts[1] - ts[0], 1e-9)))))
-    pos = sample_trajectories(trajs, ts[sub])  # (lanes, S', 2)
     sxy = evalset.xy[:400, sub]  # (N', S', 2): E_n is a mean, a subset of samples serves
     speeds = np.array([u.speed_mps for u in ugvs])
-    rows = []
     D = t_end_s - t0_s
-    for n, pcts, counts, slots, first in cands:
-        cols = np.arange(first, first + n_g)
-        kk = k[:, cols]
-        hit = kk >= 0
-        kmin = np.where(hit, kk, np.iinfo(np.int64).max).min(axis=1)
-        found = hit.any(axis=1)
-        t_det = np.where(found, ts[np.minimum(kmin, ts.size - 1)], t_end_s)
-        T = float(np.mean((t_det - t0_s) / D))
-        pc = pos[cols]  # (G, S', 2)
-        d = np.hypot(sxy[:, None, :, 0] - pc[None, :, :, 0],
-                     sxy[:, None, :, 1] - pc[None, :, :, 1]) / speeds[None, :, None]
-        E = float(np.mean(d.min(axis=1)))
-        S = 1.0 - float(found.mean())
-        rows.append(dict(n=n, curves_pct=pcts, per_curve=counts, T=T, E=E, S=S,
-                         pod=float(found.mean())))
+    rows, plans_of = [], []
+    # Candidates are planned and scored in batches of about SELECT_BATCH_LANES rides (one
+    # per UGV and candidate): the rides are vectorised within a batch, and the memory of the
+    # detection check stays bounded however many UGVs (and so candidates) there are.
+    per_batch = max(1, SELECT_BATCH_LANES // n_g)
+    for b0 in range(0, len(cands), per_batch):
+        batch = cands[b0:b0 + per_batch]
+        problems = [(u.start, t0_s, UgvCurveOptions(
+            speed_mps=u.speed_mps, radius_m=u.radius_m, curve_pct=slots[u.name][0],
+            t_end_s=t_end_s, join_bearing_rad=slots[u.name][1], step_s=step_s))
+            for _, _, _, slots in batch for u in ugvs]
+        plans = plan_ugv_curves(curves, terrain, problems, grids=grids)
+        trajs = [r.trajectory for r in plans]
+        radii = [o.radius_m for _, _, o in problems]
+        k = evalset.detections(trajs, radii, np.zeros(len(trajs), bool))
+        pos = sample_trajectories(trajs, ts[sub])  # (lanes, S', 2)
+        for i, (n, pcts, counts, slots) in enumerate(batch):
+            cols = np.arange(i * n_g, (i + 1) * n_g)
+            kk = k[:, cols]
+            hit = kk >= 0
+            kmin = np.where(hit, kk, np.iinfo(np.int64).max).min(axis=1)
+            found = hit.any(axis=1)
+            t_det = np.where(found, ts[np.minimum(kmin, ts.size - 1)], t_end_s)
+            T = float(np.mean((t_det - t0_s) / D))
+            pc = pos[cols]  # (G, S', 2)
+            d = np.hypot(sxy[:, None, :, 0] - pc[None, :, :, 0],
+                         sxy[:, None, :, 1] - pc[None, :, :, 1]) / speeds[None, :, None]
+            E = float(np.mean(d.min(axis=1)))
+            S = 1.0 - float(found.mean())
+            rows.append(dict(n=n, curves_pct=pcts, per_curve=counts, T=T, E=E, S=S,
+                             pod=float(found.mean())))
+            plans_of.append(plans[i * n_g:(i + 1) * n_g])
     best = eq15_choice(rows, weights)
-    n, pcts, counts, slots, first = cands[best]
-    chosen = {u.name: plans[first + i] for i, u in enumerate(ugvs)}
+    n, pcts, counts, slots = cands[best]
+    chosen = {u.name: plans_of[best][i] for i, u in enumerate(ugvs)}
     return CurveSelection(pcts, counts, slots, chosen, rows)
