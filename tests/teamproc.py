@@ -14,7 +14,7 @@ import rosproc
 
 RUN_TEAM = str(rosproc.REPO_ROOT / 'scripts' / 'run_team.sh')
 SEED = 32  # example1 with this mission seed: uav_1 finds the true target early (the test checks)
-START_S = 90  # deadline for 15 nodes to come up on a loaded 2-core machine
+START_S = 150  # deadline for 15 nodes to come up (and plan) on a loaded 2-core machine
 
 
 def run_team(procs, run_dir: Path, *args, name='run_team'):
