@@ -20,8 +20,14 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosidl_adapter</exec_depend>
+  <exec_depend>python3-aiohttp</exec_depend>
+  <!-- mcap and mcap-ros2-support have no rosdep key: pip (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
+  <!-- rosbags and playwright have no rosdep key: pip (requirements.txt) -->
 
   <export>
     <build_type>ament_python</build_type>

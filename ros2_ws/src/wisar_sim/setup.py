@@ -10,13 +10,13 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    package_data={package_name: ['data/*.yaml']},
+    package_data={package_name: ['data/*.yaml', 'web/static/*']},
     include_package_data=True,
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='WiSAR planner maintainers',
     maintainer_email='maintainers@wisar.invalid',
-    description='Ground-truth world, headless mission engine, comparison and replay tools, and the simulated-world ROS 2 node.',
+    description='Ground-truth world, headless mission engine, comparison and replay tools, the simulated-world ROS 2 node, the recorder node and the live map.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
@@ -24,6 +24,8 @@ setup(
             'wisar_compare = wisar_sim.compare:main',
             'wisar_replay = wisar_sim.replay:main',
             'wisar_team = wisar_sim.team:main',
+            'recorder_node = wisar_sim.recorder_node:main',
+            'wisar_watch = wisar_sim.web.server:main',
         ],
     },
 )

@@ -97,7 +97,8 @@ class VehicleNode(TeamNode):
     def _links_ready(self) -> bool:
         return (all(s.get_publisher_count() >= 1 for s in self.subs)
                 and self.report_pub.get_subscription_count() >= 1
-                and self.sight_pub.get_subscription_count() >= 1)
+                and self.sight_pub.get_subscription_count() >= 1
+                and self.recorder_matched())
 
     def on_tick(self):
         if self.state == 'starting':

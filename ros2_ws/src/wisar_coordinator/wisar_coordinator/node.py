@@ -134,7 +134,12 @@ class CoordinatorNode(TeamNode):
             self.subscribe_heartbeat(n, self._on_heartbeat)
         # the world's readiness too: the initial batch must not go out before the world's
         # subscription has matched it (a volatile reader misses what came before its match)
-        self.subscribe_heartbeat(T.WORLD_NODE, self._on_world_heartbeat)
+        self.subscribe_heartbeat(T.WORLD_NODE, self._on_peer_ready)
+        # and the recorder's, when there is one: the initial batch must be in the bag too
+        self._awaited = set(self.names) | {T.WORLD_NODE}
+        if s.recorder:
+            self.subscribe_heartbeat(s.recorder, self._on_peer_ready)
+            self._awaited.add(s.recorder)
         self._t_created = time.monotonic()
         self.get_logger().info(f'coordinator: method {self.coord.method}, '
                                f'{len(self.names)} vehicles, team plan in {self.plan_s:.2f} s')
@@ -144,7 +149,7 @@ class CoordinatorNode(TeamNode):
         if self.watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
 
-    def _on_world_heartbeat(self, name, info):
+    def _on_peer_ready(self, name, info):
         if info['ready']:
             self.ready_peers.add(name)
 
@@ -158,14 +163,15 @@ class CoordinatorNode(TeamNode):
         return all(self.plan_pubs[v].get_subscription_count() >= 1
                    and self.target_pubs[v].get_subscription_count() >= 1
                    for v in self.names) and all(
-            sub.get_publisher_count() >= 1 for sub in self.sight_subs)
+            sub.get_publisher_count() >= 1 for sub in self.sight_subs) and (
+            self.recorder_matched())
 
     def on_tick(self):
         if not self.started:
             links = self._links_ready()
             self.ready = links
             late = time.monotonic() - self._t_created > self.settings.startup_timeout_s
-            if (links and self.ready_peers >= set(self.names) | {T.WORLD_NODE}) or late:
+            if (links and self.ready_peers >= self._awaited) or late:
                 self._start()
             return
         for name in self.watch.expired():

@@ -13,6 +13,12 @@ algorithm; those live in the core and are reused as they are).  It
   killed process, or a stuck executor, stops beating;
 * drops malformed messages with :meth:`warn_throttled` (one line per reason every few
   seconds, with the count of the ones suppressed), never a crash;
+* counts what it publishes, per topic (``published``), and logs the counts when it is
+  destroyed (a line ``published: {...}`` in its log), so that a recording can be checked
+  against them;
+* with a recorder in the run (parameter ``recorder``), checks that each of its publishers
+  has matched the recorder's subscription (:meth:`recorder_matched`), the writer's end of
+  the link whose reader's end the recorder checks itself;
 * offers ``finished`` (a Future the node completes when its work is over) and
   :func:`run_node`, the Jazzy ``main()`` pattern that every node module calls.
 """
@@ -20,6 +26,7 @@ algorithm; those live in the core and are reused as they are).  It
 from __future__ import annotations
 
 import contextlib
+import json
 import sys
 import threading
 import time
@@ -43,6 +50,9 @@ WARN_EVERY_S = 5.0
 #: The heartbeat stops when the node's executor has not run its timer for this long (s),
 #: outside a busy section.
 STALL_S = 1.0
+#: At the end, how long (s, in all) a node waits for its reliable readers to acknowledge
+#: what it published last (the world exits right after its last step).
+ACK_WAIT_S = 1.0
 
 
 class TeamNode(Node):
@@ -65,6 +75,7 @@ class TeamNode(Node):
         self.ready = False
         self.k_now: int | None = None
         self._warned: dict[str, list] = {}
+        self._pubs: list[CountingPublisher] = []
         self._hb_pub = self.pub(DiagnosticStatus, heartbeat_topic(self.hb_name), QOS_HEARTBEAT)
         self._busy = 0
         self._last_tick = time.monotonic()
@@ -115,7 +126,52 @@ class TeamNode(Node):
         self._hb_stop.set()
         if self._hb_thread.is_alive() and self._hb_thread is not threading.current_thread():
             self._hb_thread.join(timeout=2.0)
+        self.wait_for_acks(ACK_WAIT_S)
+        print(f'[{self.hb_name}] published: {json.dumps(self.published, sort_keys=True)}',
+              file=sys.stderr, flush=True)
         return super().destroy_node()
+
+    def wait_for_acks(self, timeout_s: float) -> bool:
+        """Wait (at most ``timeout_s`` in all) until every reliable reader has acknowledged
+        what this node published: a process that exits drops what is still unacknowledged
+        (a reader that lost a sample can no longer have it resent).  False on a timeout or
+        when the context is already shut down."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout_s
+        for p in self._pubs:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    return False
+            except Exception:  # noqa: BLE001 - the context is gone (shutting down)
+                return False
+        return True
+
+    @property
+    def published(self) -> dict[str, int]:
+        """Messages published so far, by topic (absolute name)."""
+        out: dict[str, int] = {}
+        for p in self._pubs:
+            out[p.topic_name] = out.get(p.topic_name, 0) + p.count
+        return out
+
+    def recorder_matched(self) -> bool:
+        """True without a recorder; otherwise whether every publisher of this node has
+        matched the recorder's subscription on its topic, and every other subscription the
+        graph shows there (a volatile reader misses what was written before its writer
+        matched it, and only the writer's side can tell)."""
+        name = self.settings.recorder
+        if not name:
+            return True
+        for p in self._pubs:
+            infos = self.get_subscriptions_info_by_topic(p.topic_name)
+            if not any(i.node_name == name for i in infos):
+                return False
+            if p.get_subscription_count() < len(infos):
+                return False
+        return True
 
     def on_tick(self):
         """Called on every heartbeat (steady time); the nodes check their watchdogs here."""
@@ -133,9 +189,11 @@ class TeamNode(Node):
     # the largest cost of a lockstep step.  The profiles all come from wisar_msgs_py.topics,
     # so the team's own endpoints cannot disagree.
     def pub(self, msg_type, topic: str, qos):
-        return self.create_publisher(
+        p = CountingPublisher(self.create_publisher(
             msg_type, topic, qos.profile(),
-            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)))
+        self._pubs.append(p)
+        return p
 
     def sub(self, msg_type, topic: str, callback, qos):
         return self.create_subscription(
@@ -157,6 +215,24 @@ class TeamNode(Node):
     def finish(self, result=True) -> None:
         if not self.finished.done():
             self.finished.set_result(result)
+
+
+class CountingPublisher:
+    """An rclpy Publisher that counts what goes through :meth:`publish` (everything else is
+    the publisher's own)."""
+
+    __slots__ = ('_pub', 'count')
+
+    def __init__(self, pub):
+        self._pub = pub
+        self.count = 0
+
+    def publish(self, msg) -> None:
+        self._pub.publish(msg)
+        self.count += 1
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
 
 
 def run_node(make_node, label: str, args=None, *, until_finished: bool = False) -> int:

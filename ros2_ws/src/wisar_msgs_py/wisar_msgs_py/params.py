@@ -23,9 +23,11 @@ import yaml
 
 from wisar_msgs_py.scenario import Scenario, load_scenario
 from wisar_msgs_py.topics import (COORDINATOR_NODE, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S,
-                                  WORLD_NODE, is_vehicle_name, vehicle_namespace)
+                                  RECORDER_NODE, WORLD_NODE, is_vehicle_name, vehicle_namespace)
 
-ROLES = ('world', 'coordinator', 'uav', 'ugv')
+ROLES = ('world', 'coordinator', 'uav', 'ugv', 'recorder')
+#: The roles that take part in the search (the recorder only listens).
+TEAM_ROLES = ('world', 'coordinator', 'uav', 'ugv')
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,15 @@ PARAMETERS = (
     ParamSpec('markers_period_s', float, 60.0,
               'Simulated seconds between two publications of the iso-probability curves.',
               roles=('coordinator',), minimum=1.0, maximum=1e5),
+    ParamSpec('recorder', str, '',
+              'Name of the run\'s recorder node (empty: none).  With one, this node is ready '
+              'only once each of its publishers has matched the recorder\'s subscription, '
+              'and the world and the coordinator wait for the recorder\'s ready heartbeat '
+              'before they start, so that the recording misses nothing.',
+              roles=TEAM_ROLES),
+    ParamSpec('bag_dir', str, '',
+              'Directory of the rosbag2 bag to write (it must not exist yet).',
+              roles=('recorder',)),
 )
 
 
@@ -97,6 +108,8 @@ class NodeSettings:
     startup_timeout_s: float = 120.0
     failsafe_hold_s: float = 10.0
     markers_period_s: float = 60.0
+    recorder: str = ''
+    bag_dir: str = ''
 
     def __post_init__(self):
         if self.role not in ROLES:
@@ -109,6 +122,11 @@ class NodeSettings:
                                  f'got {self.vehicle!r}')
         if not self.scenario:
             raise ValueError('scenario: must not be empty')
+        if self.role == 'recorder' and not self.bag_dir:
+            raise ValueError('bag_dir: must name the directory of the bag to write')
+        if self.recorder and self.recorder != RECORDER_NODE:
+            raise ValueError(f'recorder: must be {RECORDER_NODE!r} or empty, got '
+                             f'{self.recorder!r}')
 
     @property
     def lockstep(self) -> bool:
@@ -138,7 +156,7 @@ class NodeSettings:
 
 def node_name(role: str) -> str:
     return {'world': WORLD_NODE, 'coordinator': COORDINATOR_NODE, 'uav': 'uav_node',
-            'ugv': 'ugv_node'}[role]
+            'ugv': 'ugv_node', 'recorder': RECORDER_NODE}[role]
 
 
 def check_value(p: ParamSpec, v):

@@ -499,26 +499,35 @@ def scenario_names() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith('.yaml'))
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a shipped scenario by name, or a YAML file by path."""
+def scenario_text(name_or_path: str | Path) -> tuple[str, str, Path | None]:
+    """The YAML text of a shipped scenario (by name) or of a scenario file (by path):
+    ``(text, source, base_dir)``, ``base_dir`` the directory relative file names in it are
+    read from (None for a shipped one)."""
     s = str(name_or_path)
     if s in scenario_names() and not Path(s).exists():
         res = resources.files('wisar_msgs_py') / 'data' / f'{s}.yaml'
-        text = res.read_text()
-        source = f'{s}.yaml'
-        base = None
-    else:
-        p = Path(s)
-        if not p.is_file():
-            raise ScenarioError(f'{s}: no such scenario file (shipped scenarios: '
-                                f'{", ".join(scenario_names())})')
-        try:
-            text = p.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f'{s}: cannot read: {exc.__class__.__name__}') from None
-        source = str(p)
-        base = p.parent
-    return parse_scenario(_load_yaml(text, source), source, base)
+        return res.read_text(), f'{s}.yaml', None
+    p = Path(s)
+    if not p.is_file():
+        raise ScenarioError(f'{s}: no such scenario file (shipped scenarios: '
+                            f'{", ".join(scenario_names())})')
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f'{s}: cannot read: {exc.__class__.__name__}') from None
+    return text, str(p), p.parent
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a shipped scenario by name, or a YAML file by path."""
+    return parse_scenario_text(*scenario_text(name_or_path))
+
+
+def parse_scenario_text(text: str, source: str = 'scenario',
+                        base_dir: Path | None = None) -> Scenario:
+    """A scenario from its YAML text (``source`` names it in messages; ``base_dir``: where
+    relative file names in it are read from)."""
+    return parse_scenario(_load_yaml(text, source), source, base_dir)
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

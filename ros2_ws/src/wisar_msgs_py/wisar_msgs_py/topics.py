@@ -20,6 +20,8 @@ FRAME_MAP = 'map'
 # ------------------------------------------------------------------------------- nodes
 WORLD_NODE = 'world'
 COORDINATOR_NODE = 'coordinator'
+#: The recorder of a run (``run_team.sh --record``): heartbeat ``/recorder/heartbeat``.
+RECORDER_NODE = 'recorder'
 #: Namespace of the coordinator's own topics (its heartbeat).
 COORDINATOR_NS = '/coordinator'
 
@@ -39,6 +41,7 @@ EVENTS = '/search/events'  # coordinator -> anyone (std_msgs/String JSON, one pe
 ISO_CURVES = '/search/iso_curves'  # visualization_msgs/MarkerArray
 COORDINATOR_HEARTBEAT = COORDINATOR_NS + '/heartbeat'
 WORLD_HEARTBEAT = '/world/heartbeat'
+RECORDER_HEARTBEAT = '/' + RECORDER_NODE + '/heartbeat'
 
 # ------------------------------------------------------------------------------- vehicle topics
 # Relative names, resolved in the vehicle's namespace.
@@ -80,6 +83,8 @@ def heartbeat_topic(name: str) -> str:
         return COORDINATOR_HEARTBEAT
     if name == WORLD_NODE:
         return WORLD_HEARTBEAT
+    if name == RECORDER_NODE:
+        return RECORDER_HEARTBEAT
     return vehicle_topic(name, HEARTBEAT)
 
 
@@ -137,6 +142,49 @@ def compatible(pub: QosSpec, sub: QosSpec) -> bool:
     ``qos_check_compatible``; a warning counts as compatible)."""
     from rclpy.qos import QoSCompatibility, qos_check_compatible
     return qos_check_compatible(pub.profile(), sub.profile())[0] != QoSCompatibility.ERROR
+
+
+# ------------------------------------------------------------------------------- the team's topics
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of a team: absolute name, message type (``pkg/msg/Type``), the QoS its
+    publishers offer, and how many publishers it has in a full team."""
+
+    name: str
+    type: str
+    qos: QosSpec
+    publishers: int = 1
+
+
+def team_topics(vehicles) -> tuple[TopicSpec, ...]:
+    """Every topic the nodes of a team publish (docs/ros.md's table), for the team's
+    ``vehicles`` (names, UAVs first): what a recorder subscribes to.  The recorder's own
+    heartbeat is not among them."""
+    odom, path, string = 'nav_msgs/msg/Odometry', 'nav_msgs/msg/Path', 'std_msgs/msg/String'
+    grid, status = 'nav_msgs/msg/OccupancyGrid', 'diagnostic_msgs/msg/DiagnosticStatus'
+    names = list(vehicles)
+    out = [TopicSpec(CLOCK, 'rosgraph_msgs/msg/Clock', QOS_CLOCK_PUB),
+           TopicSpec(OBSTACLES, grid, QOS_LATCHED),
+           TopicSpec(TREE_COVER, grid, QOS_LATCHED),
+           TopicSpec(ELEVATION, grid, QOS_LATCHED),
+           TopicSpec(TARGETS, 'geometry_msgs/msg/PoseArray', QOS_POSE),
+           TopicSpec(OBSERVATIONS, string, QOS_STEP),
+           TopicSpec(REPORTS, string, QOS_REPORTS_PUB, publishers=len(names)),
+           TopicSpec(COMMANDS, string, QOS_STEP),
+           TopicSpec(EVENTS, string, QOS_EVENTS),
+           TopicSpec(ISO_CURVES, 'visualization_msgs/msg/MarkerArray', QOS_MARKERS),
+           TopicSpec(WORLD_HEARTBEAT, status, QOS_HEARTBEAT),
+           TopicSpec(COORDINATOR_HEARTBEAT, status, QOS_HEARTBEAT)]
+    per_vehicle = ((POSE, 'geometry_msgs/msg/PoseStamped', QOS_POSE),
+                   (PATH, path, QOS_PATH),
+                   (HEARTBEAT, status, QOS_HEARTBEAT),
+                   (DETECTIONS, odom, QOS_STEP),
+                   (SIGHTINGS, odom, QOS_STEP),
+                   (PLAN, path, QOS_STEP),
+                   (TARGET, odom, QOS_STEP))
+    for n in names:
+        out += [TopicSpec(vehicle_topic(n, t), typ, q) for t, typ, q in per_vehicle]
+    return tuple(out)
 
 
 # ------------------------------------------------------------------------------- liveness

@@ -1,6 +1,7 @@
 """``wisar_team`` (``scripts/run_team.sh``): run a simulated search with the ROS 2 team.
 
     run_team.sh [--scenario NAME|FILE] [--seed S] [--summary FILE] [--realtime-factor X]
+                [--record DIR] [--web PORT [--host HOST]]
 
 It checks the scenario first (a bad one is refused with one line naming the key and the
 problem, exit code 2, before any node starts), builds its terrain and curves once (so the
@@ -15,6 +16,11 @@ nodes, prints a short summary and writes the summary JSON (``--summary``).  On C
 SIGTERM, or when the world fails, it stops every child it started: SIGINT to each group, then
 SIGTERM, then SIGKILL, all within :data:`STOP_BUDGET_S`, and reaps them all (no orphans, no
 zombies).  A vehicle that dies is not an error (the coordinator re-plans without it).
+
+``--record DIR`` adds the recorder node (:mod:`wisar_sim.recorder_node`: every topic into the
+rosbag2 bag ``DIR``), which the team waits for before the search starts; ``--web PORT`` adds
+the live map (:mod:`wisar_sim.web.server`, http://127.0.0.1:PORT/).  Both are children like
+the nodes, and are stopped after them, so that they see everything the team published.
 
 Exit codes: 0 search completed (found or not), 1 run failed (a node failed to start, the
 world died, ``--max-wall-s`` passed), 2 bad command line or scenario, 130 interrupted by
@@ -53,7 +59,11 @@ EXECUTABLES = {
     'coordinator': ('coordinator_node', 'wisar_coordinator.node'),
     'uav': ('uav_node', 'wisar_agents.uav_node'),
     'ugv': ('ugv_node', 'wisar_agents.ugv_node'),
+    'recorder': ('recorder_node', 'wisar_sim.recorder_node'),
+    'web': ('wisar_watch', 'wisar_sim.web.server'),
 }
+#: Children that watch the team rather than take part: started after it, stopped after it.
+EXTRA_CHILDREN = ('recorder', 'web')
 
 
 class UsageError(Exception):
@@ -86,7 +96,19 @@ def parse_args(argv):
     p.add_argument('--startup-timeout-s', type=float, default=120.0,
                    help='how long the world waits for every node to be ready')
     p.add_argument('--quiet', action='store_true', help='print only the summary')
+    p.add_argument('--record', type=Path, default=None, metavar='DIR',
+                   help='record every topic of the team into the rosbag2 bag DIR (MCAP '
+                        'storage; DIR must not exist)')
+    p.add_argument('--web', type=int, default=None, metavar='PORT',
+                   help='serve the live map at http://HOST:PORT/')
+    p.add_argument('--host', default='127.0.0.1',
+                   help='address the live map binds to (default: 127.0.0.1, this machine only)')
     a = p.parse_args(argv)
+    if a.record is not None and a.record.exists():
+        raise UsageError(f'--record: {a.record} already exists (a bag goes into a new '
+                         f'directory)')
+    if a.web is not None and not 1 <= a.web <= 65535:
+        raise UsageError(f'--web: must be a port number between 1 and 65535, got {a.web}')
     if a.seed is not None and not 0 <= a.seed <= 2 ** 31 - 1:
         raise UsageError(f'--seed: must be between 0 and {2 ** 31 - 1}, got {a.seed}')
     if a.realtime_factor is not None and not (math.isfinite(a.realtime_factor)
@@ -271,11 +293,15 @@ class Supervisor:
         from wisar_coordinator.node import write_context_cache
         cache = write_context_cache(self.ctx, self.run_dir / 'context')
         common = dict(scenario=scenario, seed=seed, context_cache=str(cache))
+        if self.args.record is not None:
+            common['recorder'] = 'recorder'
         out = {}
         specs = [('world', '', dict(realtime_factor=rtf,
                                     startup_timeout_s=float(self.args.startup_timeout_s))),
                  ('coordinator', '', dict(startup_timeout_s=float(self.args.startup_timeout_s)))]
         specs += [(v.kind, v.name, {}) for v in self.ctx.vehicles]
+        if self.args.record is not None:
+            specs.append(('recorder', '', dict(bag_dir=str(self.args.record.resolve()))))
         for role, vehicle, extra in specs:
             st = NodeSettings(role=role, vehicle=vehicle, **common, **extra)
             name = vehicle or role
@@ -292,6 +318,10 @@ class Supervisor:
             if st.role in ('uav', 'ugv'):
                 argv += ['-r', f'__ns:={st.namespace}']
             self.children.append(Child(name, argv, self.run_dir / f'{name}.log', env))
+        if self.args.web is not None:
+            argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
+                                         '--scenario', params['world'][0].scenario]
+            self.children.append(Child('web', argv, self.run_dir / 'web.log', env))
         (self.run_dir / 'pids.json').write_text(json.dumps(
             {c.name: c.pid for c in self.children}, indent=1))
 
@@ -331,7 +361,9 @@ class Supervisor:
             self.log(f'started {len(self.children)} nodes (logs in {self.run_dir})')
             status = self._watch()
         finally:
-            stop_children(self.children, self.log)
+            # the team first, then those who watch it (the recorder takes what is left)
+            stop_children([c for c in self.children if c.name not in EXTRA_CHILDREN], self.log)
+            stop_children([c for c in self.children if c.name in EXTRA_CHILDREN], self.log)
             # the mapped terrain and curves (~60 MB) are of no use once the nodes are gone
             shutil.rmtree(self.run_dir / 'context', ignore_errors=True)
             for s, h in old.items():
@@ -436,6 +468,9 @@ class Supervisor:
                       for c in self.children},
             'exit_codes': {c.name: c.returncode for c in self.children},
             'run_dir': str(self.run_dir),
+            'bag': str(self.args.record) if self.args.record is not None else None,
+            'web': (f'http://{self.args.host}:{self.args.web}/' if self.args.web is not None
+                    else None),
             'events': self.events,
         }
 
@@ -463,6 +498,8 @@ class Supervisor:
                  f'  {s["vehicles"]} vehicles'
                  + (f', lost: {", ".join(s["lost"])}' if s['lost'] else ', none lost')
                  + f'; {len(s["events"])} events; logs in {s["run_dir"]}']
+        if s['bag']:
+            lines.append(f'  bag: {s["bag"]}')
         if self.args.summary is not None:
             lines.append(f'  summary: {self.args.summary}')
         print('\n'.join(lines), flush=True)

@@ -89,6 +89,8 @@ class WorldNode(TeamNode):
         self.watch = Watchdog(self.names + [T.COORDINATOR_NODE], s.heartbeat_timeout_s)
         for n in self.names + [T.COORDINATOR_NODE]:
             self.subscribe_heartbeat(n, self._on_heartbeat)
+        if s.recorder:  # awaited at the start, not watched (the search does not need it)
+            self.subscribe_heartbeat(s.recorder, self._on_peer_ready)
 
         self._publish_terrain()
         self._t_created = time.monotonic()
@@ -116,6 +118,10 @@ class WorldNode(TeamNode):
         if self.watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
 
+    def _on_peer_ready(self, name, info):
+        if info['ready']:
+            self.ready_peers.add(name)
+
     def on_tick(self):
         if self.k < 0:
             self._maybe_start()
@@ -133,7 +139,8 @@ class WorldNode(TeamNode):
             return False
         if self.obs_pub.get_subscription_count() < len(self.names):
             return False
-        return all(self.det_pubs[n].get_subscription_count() >= 1 for n in self.names)
+        return (all(self.det_pubs[n].get_subscription_count() >= 1 for n in self.names)
+                and self.recorder_matched())
 
     def _lose_coordinator(self, why: str):
         if self.coordinator_lost:
@@ -148,6 +155,8 @@ class WorldNode(TeamNode):
         if self.search_done:
             return
         everyone = set(self.names) | {T.COORDINATOR_NODE}
+        if self.settings.recorder:
+            everyone.add(self.settings.recorder)
         waited = time.monotonic() - self._t_created
         late = waited > self.settings.startup_timeout_s
         all_ready = self.ready_peers >= everyone and self._own_links_ready()
@@ -162,7 +171,7 @@ class WorldNode(TeamNode):
             if T.COORDINATOR_NODE in missing and self.batch_k < -1:
                 self._lose_coordinator('not ready')
             for n in missing:
-                if n != T.COORDINATOR_NODE:
+                if n in self.names:
                     self.lost.add(n)
                     self.watch.mark_lost(n)
             self.state = 'running'

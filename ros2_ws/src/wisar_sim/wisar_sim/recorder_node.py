@@ -1,0 +1,215 @@
+"""The recorder node: every topic of a team into a rosbag2 bag (MCAP storage).
+
+``run_team.sh --record DIR`` starts it beside the team (``recorder_node --ros-args
+--params-file FILE``, node ``/recorder``).  It subscribes to every topic of the team
+(:func:`wisar_msgs_py.topics.team_topics`: the same names, types and QoS as the publishers,
+reliable, transient-local where they are latched, keeping every sample) and writes each
+message as the CDR bytes it arrived in (``raw`` subscriptions), with its ``ros2msg`` schema,
+into ``DIR/DIR_0.mcap`` (:class:`wisar_sim.bag.BagWriter`); ``DIR/metadata.yaml`` says what the
+bag holds, with the QoS profiles the publishers offered (from the graph).
+
+Log times are simulated time: the ``/clock`` the recorder had received when the message
+arrived (as rosbag2 does with ``use_sim_time``).  Messages that came before the first
+``/clock`` are logged at the scenario's start.  The order of arrival is the middleware's
+reception timestamp, so log times do not depend on how the recorder's own work is scheduled.
+
+Nothing is dropped in lockstep: the recorder reports ``ready`` in its heartbeat (``/recorder/
+heartbeat``) only once each of its subscriptions has matched all the topic's publishers, and
+the team's nodes (parameter ``recorder``) are ready only once their publishers have matched
+the recorder's subscriptions; the world and the coordinator wait for it before the search
+starts.  Its subscriptions are not run by the executor: a steady timer takes whatever has
+arrived every :data:`POLL_PERIOD_S` (one executor turn per poll instead of one per message).
+On SIGINT or SIGTERM it takes what is left, finishes the MCAP file and writes the metadata,
+so an interrupted run leaves a readable bag.
+"""
+
+from __future__ import annotations
+
+import bisect
+import struct
+import sys
+import time
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from wisar_msgs_py import topics as T
+from wisar_msgs_py.conversions import stamp_ns
+from wisar_msgs_py.node_common import TeamNode, run_node
+from wisar_msgs_py.ros2cli import load_message_class
+from wisar_msgs_py.scenario import scenario_text
+from wisar_sim.bag import BagWriter, qos_dict
+
+#: Wall seconds between two takes of everything that has arrived.
+POLL_PERIOD_S = 0.05
+#: A message is written once the wall clock is this far past its reception time (ns), so
+#: that every /clock received before it has been taken.
+SETTLE_NS = 50_000_000
+
+
+class PolledGroup(CallbackGroup):
+    """A callback group whose entities the executor never runs: their messages are taken
+    by the owner (:meth:`RecorderNode.poll`)."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+def _ignore(msg) -> None:  # never called: the executor does not run PolledGroup
+    pass
+
+
+def clock_ns(cdr: bytes) -> int:
+    """The time in a CDR-encoded ``rosgraph_msgs/Clock`` (integer nanoseconds)."""
+    little = len(cdr) > 1 and cdr[1] & 1
+    sec, nsec = struct.unpack_from('<iI' if little else '>iI', cdr, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def subscription_qos(spec: T.QosSpec) -> QoSProfile:
+    """What the recorder asks for: the publishers' reliability and durability, and every
+    sample kept until it is taken."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=spec.depth,
+                      reliability=(ReliabilityPolicy.RELIABLE if spec.reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.latched
+                                  else DurabilityPolicy.VOLATILE))
+
+
+class RecorderNode(TeamNode):
+    """See the module docstring."""
+
+    def __init__(self, **node_kwargs):
+        super().__init__('recorder', **node_kwargs)
+        s = self.settings
+        sc = s.load_scenario()
+        text, _, _ = scenario_text(s.scenario)
+        self.t0_ns = stamp_ns(sc.start_s)
+        self.specs = T.team_topics([v.name for v in sc.team.vehicles])
+        self.bag = BagWriter(s.bag_dir, custom_data={
+            'wisar.scenario': s.scenario, 'wisar.scenario_name': sc.name,
+            'wisar.mission_seed': str(s.mission_seed(sc)), 'wisar.scenario_yaml': text})
+        group = PolledGroup()
+        self.subs = []
+        for spec in self.specs:
+            sub = self.create_subscription(
+                load_message_class(spec.type), spec.name, _ignore, subscription_qos(spec.qos),
+                raw=True, callback_group=group,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+            self.subs.append((spec, sub))
+        self._clock_index = next(i for i, (sp, _) in enumerate(self.subs) if sp.name == T.CLOCK)
+        self._topics = [None] * len(self.subs)  # bag topics, registered once matched
+        self._pending: list = []  # (received_ns, sub index, cdr, sequence)
+        self._clock_recv: list[int] = []  # reception times of /clock messages (sorted)
+        self._clock_sim: list[int] = []  # and their times
+        self.stats = {'polls': 0, 'poll_s': 0.0}
+        self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
+        self.get_logger().info(f'recorder: {len(self.subs)} topics into {self.bag.directory}')
+
+    # ------------------------------------------------------------------ start-up
+    def _matched(self) -> bool:
+        return all(sub.get_publisher_count() >= spec.publishers for spec, sub in self.subs)
+
+    def on_tick(self):
+        if not self.ready and self._matched():
+            for i in range(len(self.subs)):
+                self._topic(i)
+            self.bag.write_metadata()
+            self.ready = True
+            self.state = 'recording'
+            self.get_logger().info('recorder: every topic matched, recording')
+
+    def _topic(self, i: int):
+        """The bag topic of subscription ``i``, registered with the QoS profiles its
+        publishers offer now."""
+        t = self._topics[i]
+        if t is None:
+            spec, _ = self.subs[i]
+            try:
+                infos = self.get_publishers_info_by_topic(spec.name)
+            except Exception:  # noqa: BLE001 - the context is gone (shutting down)
+                infos = []
+            hashes = [str(getattr(x, 'topic_type_hash', '') or '') for x in infos]
+            t = self.bag.add_topic(spec.name, spec.type, [qos_dict(x.qos_profile) for x in infos],
+                                   type_hash=hashes[0] if hashes else '')
+            self._topics[i] = t
+        return t
+
+    # ------------------------------------------------------------------ recording
+    def take_all(self) -> int:
+        """Take every message that has arrived; returns how many."""
+        n = 0
+        clock = self._clock_index
+        for i, (_, sub) in enumerate(self.subs):
+            h = sub.handle
+            with h:
+                while True:
+                    r = h.take_message(sub.msg_type, True)
+                    if r is None:
+                        break
+                    data, info = r
+                    recv = info['received_timestamp']
+                    if i == clock:
+                        j = bisect.bisect_right(self._clock_recv, recv)
+                        self._clock_recv.insert(j, recv)
+                        self._clock_sim.insert(j, clock_ns(data))
+                    self._pending.append((recv, i, data, info['publication_sequence_number']))
+                    n += 1
+        return n
+
+    def _sim_ns(self, recv: int) -> int:
+        j = bisect.bisect_right(self._clock_recv, recv) - 1
+        return self._clock_sim[j] if j >= 0 else self.t0_ns
+
+    def flush(self, watermark_ns: int | None = None) -> None:
+        """Write the messages received before ``watermark_ns`` (all of them with None), in
+        the order they arrived."""
+        if not self._pending:
+            return
+        self._pending.sort(key=lambda m: (m[0], m[1]))
+        if watermark_ns is None:
+            ready, self._pending = self._pending, []
+        else:
+            cut = bisect.bisect_right(self._pending, watermark_ns, key=lambda m: m[0])
+            ready, self._pending = self._pending[:cut], self._pending[cut:]
+        write = self.bag.write
+        for recv, i, data, seq in ready:
+            t = self._sim_ns(recv)
+            write(self._topics[i] or self._topic(i), t, data, sequence=seq or 0)
+
+    def poll(self):
+        t0 = time.perf_counter()
+        self.take_all()
+        self.flush(time.time_ns() - SETTLE_NS)
+        self.stats['polls'] += 1
+        self.stats['poll_s'] += time.perf_counter() - t0
+
+    def destroy_node(self):
+        if not self.bag.closed:
+            try:
+                self.take_all()
+                self.flush()
+                for i in range(len(self.subs)):  # every team topic is listed, even if silent
+                    self._topic(i)
+            finally:
+                self.bag.close()
+            st = self.stats
+            print(f'[recorder] wrote {self.bag.message_count} messages on '
+                  f'{len(self.bag.topics)} topics to {self.bag.directory} '
+                  f'({st["polls"]} polls, {st["poll_s"]:.2f} s)', file=sys.stderr, flush=True)
+        return super().destroy_node()
+
+
+def main(args=None):
+    return run_node(RecorderNode, 'recorder_node', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
