@@ -4,6 +4,12 @@
 
     wisar_replay --scenario example1|example2|example3|FILE [--seed S] [--method M]
                  --out DIR [--no-gif]
+    wisar_replay --bag BAG --out DIR [--no-gif]
+
+With ``--bag`` it draws a recorded ROS run instead (``run_team.sh --record BAG``): the same
+outputs from the bag's ``/clock``, ``/<vehicle>/pose``, ``/search/reports`` (the modes),
+``/world/targets`` and ``/search/events`` (:func:`mission_from_bag`); the scenario and the
+mission seed are the ones the recorder kept in the bag's metadata.
 
 Runs one mission of the scenario with the per-step reference engine
 (:func:`wisar_sim.engine.run_mission`, every vehicle stepped every step, history recorded).
@@ -193,8 +199,11 @@ def full_target_paths(ctx, rng_seed, dt_s: float = 5.0):
 
 def _parser():
     p = _Parser(prog=PROG, description='Replay one mission and draw it (paper Figs. 12-14).')
-    p.add_argument('--scenario', required=True, metavar='NAME|FILE',
-                   help='example1, example2, example3, another shipped scenario or a YAML file')
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument('--scenario', metavar='NAME|FILE',
+                     help='example1, example2, example3, another shipped scenario or a YAML file')
+    src.add_argument('--bag', metavar='BAG',
+                     help='draw the ROS run recorded in this rosbag2 bag (run_team.sh --record)')
     p.add_argument('--seed', type=_int_in(0, 2**63 - 1), default=None, metavar='S',
                    help="seed of the mission's targets (default: the scenario's seed)")
     p.add_argument('--method', default=None, metavar='M',
@@ -228,17 +237,40 @@ def replay(sc, out_dir, *, seed: int | None = None, method: str | None = None,
     """Run the mission of scenario ``sc`` (targets from ``SeedSequence(seed)``, default the
     scenario's seed), write the outputs, return the summary."""
     from wisar_coordinator.context import MissionContext
-    from wisar_sim import viz
     from wisar_sim.engine import default_mission_seed, run_mission
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     ctx = MissionContext.from_scenario(sc)
     method = sc.method if method is None else method
     if method in VARIANTS:
         ctx.team_planner = VariantPlanner(VARIANTS[method])
     seed = default_mission_seed(ctx) if seed is None else np.random.SeedSequence(int(seed))
     res = run_mission(ctx, rng=seed, record=True)
+    return draw(res, ctx, seed, out_dir, method=method, gif=gif, gif_frames=gif_frames,
+                log=log)
+
+
+def replay_bag(bag_dir, out_dir, *, gif: bool = True, gif_frames: int = 120,
+               log=print) -> dict:
+    """Draw the ROS run recorded in ``bag_dir`` (see :func:`mission_from_bag`)."""
+    ctx, seed, res = mission_from_bag(bag_dir)
+    summary = draw(res, ctx, seed, out_dir, method=ctx.scenario.method, gif=gif,
+                   gif_frames=gif_frames, log=log, source='bag')
+    summary['bag'] = str(bag_dir)
+    (Path(out_dir) / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    return summary
+
+
+def draw(res, ctx, seed, out_dir, *, method: str, gif: bool = True, gif_frames: int = 120,
+         log=print, source: str = 'ground truth') -> dict:
+    """The outputs of a mission (``res``: a MissionResult with its history; ``seed``: the
+    SeedSequence of its targets): event log, snapshots, GIF and summary in ``out_dir``.
+    The targets' paths since the LKP are walked again from ``seed`` and checked against the
+    mission's (``source`` names where those came from, for the error)."""
+    from wisar_sim import viz
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = ctx.scenario
     with (out / 'events.jsonl').open('w') as f:
         for e in res.events:
             f.write(e.to_json() + '\n')
@@ -249,7 +281,7 @@ def replay(sc, out_dir, *, seed: int | None = None, method: str | None = None,
     # The re-walked paths are the world's: check at the mission's steps.
     k_hist = np.searchsorted(times, res.history['t'])
     if not np.allclose(paths[:, k_hist], res.history['targets'], atol=1e-6):
-        raise RuntimeError('re-walked target paths differ from the mission world')
+        raise RuntimeError(f're-walked target paths differ from the mission\'s ({source})')
     plan = ctx.team_plan(sc.method)
     pcts = curve_percentiles(sc, plan)
     moments = story_moments(res, ctx)
@@ -277,6 +309,110 @@ def replay(sc, out_dir, *, seed: int | None = None, method: str | None = None,
     }
     (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     return summary
+
+
+# ----------------------------------------------------------------------------- recordings
+
+
+def scenario_of_bag(bag):
+    """The scenario and mission seed a recorded run used (the recorder keeps both in the
+    bag's ``custom_data``)."""
+    from wisar_msgs_py.scenario import ScenarioError, parse_scenario_text
+    cd = bag.custom_data
+    try:
+        text, seed = cd['wisar.scenario_yaml'], int(cd['wisar.mission_seed'])
+    except (KeyError, ValueError):
+        raise UsageError(f'--bag: {bag.directory} was not recorded by run_team.sh --record '
+                         f'(no scenario in its metadata)') from None
+    src = Path(cd.get('wisar.scenario', ''))
+    base = src.parent if src.suffix in ('.yaml', '.yml') else None
+    try:
+        sc = parse_scenario_text(text, f'{bag.directory}: scenario', base)
+    except ScenarioError as exc:
+        raise UsageError(f'--bag: {str(exc).splitlines()[0]}') from None
+    return sc, seed
+
+
+def mission_from_bag(bag_dir):
+    """``(ctx, seed, result)`` of a recorded ROS run: the MissionContext of its scenario, the
+    SeedSequence of its targets and a MissionResult with the history the engine would have
+    recorded, read from the bag: the step times from ``/clock``, each vehicle's position
+    from its ``pose`` (the position at the step time; a vehicle that stops reporting stays
+    where it was), its mode from its reports, the targets from ``/world/targets``, the events
+    from ``/search/events``.  The bag's terrain must be its scenario's."""
+    from wisar_coordinator.context import MissionContext
+    from wisar_msgs_py import conversions as C
+    from wisar_msgs_py import topics as T
+    from wisar_msgs_py.types import Event
+    from wisar_sim.bag import Bag, BagError
+    from wisar_sim.engine import MissionResult
+
+    try:
+        bag = Bag.open(bag_dir)
+    except BagError as exc:
+        raise UsageError(f'--bag: {exc}') from None
+    sc, seed = scenario_of_bag(bag)
+    ctx = MissionContext.from_scenario(sc)
+    names = [v.name for v in ctx.vehicles]
+    index = {n: i for i, n in enumerate(names)}
+    pose_topics = {T.vehicle_topic(n, T.POSE): n for n in names}
+    wanted = [T.CLOCK, T.TARGETS, T.REPORTS, T.EVENTS, T.OBSTACLES, T.TREE_COVER]
+    wanted += list(pose_topics)
+    steps, poses, modes, targets, events, grids = set(), {}, {}, {}, [], {}
+    for topic, _, m in bag.messages(wanted):
+        if topic == T.CLOCK:
+            steps.add(ctx.step_of(C.from_stamp(m.clock)))
+        elif topic in pose_topics:
+            k = ctx.step_of(C.from_stamp(m.header.stamp))
+            poses[(index[pose_topics[topic]], k)] = (m.pose.position.x, m.pose.position.y)
+        elif topic == T.REPORTS:
+            d = C.loads(m.data, 'report')
+            if d.get('vehicle') in index:
+                modes[(index[d['vehicle']], int(d['k']))] = d['mode']
+        elif topic == T.TARGETS:
+            k = ctx.step_of(C.from_stamp(m.header.stamp))
+            targets[k] = [(p.position.x, p.position.y) for p in m.poses]
+        elif topic == T.EVENTS:
+            events.append(Event.from_dict(C.loads(m.data, 'event')))
+        else:
+            grids[topic] = C.grid_to_array(m, topic)[0]
+    if not steps:
+        raise UsageError(f'--bag: {bag_dir}: no /clock in the bag (the search never started)')
+    tr = ctx.terrain
+    for topic, layer in ((T.OBSTACLES, tr.obstacles), (T.TREE_COVER, tr.trees)):
+        if topic in grids and not np.array_equal(grids[topic] > 0, layer):
+            raise UsageError(f'--bag: {topic} differs from the terrain of the bag\'s scenario')
+    ks = np.array(sorted(steps))
+    K = ks.size
+    xy = np.empty((len(names), K, 2))
+    mode_rows = []
+    for i, v in enumerate(ctx.vehicles):
+        last, last_mode, row = (float(v.start[0]), float(v.start[1])), 'search', []
+        for j, k in enumerate(ks.tolist()):
+            last = poses.get((i, k), last)
+            last_mode = modes.get((i, k), last_mode)
+            xy[i, j] = last
+            row.append(last_mode)
+        mode_rows.append(row)
+    n_tg = max((len(v) for v in targets.values()), default=0)
+    tg = np.full((n_tg, K, 2), np.nan)
+    for j, k in enumerate(ks.tolist()):
+        if k in targets:
+            tg[:, j] = targets[k]
+    history = {'t': ctx.times[ks].copy(), 'names': names, 'vehicles': xy, 'modes': mode_rows,
+               'targets': tg, 'n_true': int(sc.target.true_count)}
+    found = next((e for e in events if e.type == 'found'), None)
+    if found is None:
+        res = MissionResult(False, events=events, steps=K, history=history)
+    else:
+        f = found.fields
+        det = [e.t for e in events if e.type == 'detection' and e.t <= found.t
+               and f.get('uav') and e.fields.get('uav') == f.get('uav')]
+        inter = found.t - det[-1] if f.get('how') == 'uav_then_ugv' and det else None
+        res = MissionResult(True, found.t, {'uav': f.get('uav'), 'ugv': f.get('ugv')},
+                            f.get('how'), inter, events,
+                            sum(e.type == 'detection' for e in events), K, history)
+    return ctx, np.random.SeedSequence(seed), res
 
 
 def curve_percentiles(sc, plan) -> dict:
@@ -337,11 +473,19 @@ def main(argv=None) -> int:
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise UsageError(f'--out: {args.out} exists and is not a directory')
-        sc, method = load(args.scenario, args.method)
+        if args.bag is not None:
+            if args.seed is not None or args.method is not None:
+                raise UsageError('--bag: the seed and method are the recording\'s '
+                                 '(--seed and --method do not apply)')
+            s = replay_bag(args.bag, out, gif=not args.no_gif, gif_frames=args.gif_frames)
+        else:
+            sc, method = load(args.scenario, args.method)
     except UsageError as exc:
         print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
-    s = replay(sc, out, seed=args.seed, method=method, gif=not args.no_gif, gif_frames=args.gif_frames)
+    if args.bag is None:
+        s = replay(sc, out, seed=args.seed, method=method, gif=not args.no_gif,
+                   gif_frames=args.gif_frames)
     if s['found']:
         print(f"found at {s['found_time_s']:.0f} s by {s['found_by']['ugv']} ({s['how']}"
               + (f", {s['intercept_s']:.0f} s after the UAV detection" if s['intercept_s']
