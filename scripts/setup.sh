@@ -40,6 +40,21 @@ pip=("$WISAR_VENV/bin/python" -m pip --disable-pip-version-check -q)
 for pkg in wisar_msgs_py wisar_coordinator wisar_agents wisar_sim; do
   "${pip[@]}" install --no-build-isolation --no-deps -e "$root/ros2_ws/src/$pkg"
 done
-"$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
+"$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, mcap, mcap_ros2, aiohttp, rosbags, playwright, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
+
+# The browser tests drive the system's Chromium (Debian's chromium package) through Playwright;
+# Playwright's own browser downloads are never used.
+chromium="${WISAR_CHROMIUM:-/usr/bin/chromium}"
+if [[ ! -x "$chromium" ]]; then
+  if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+    echo "setup.sh: installing Debian's chromium for the browser tests" >&2
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq \
+      && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null \
+      || echo "setup.sh: apt-get install chromium failed; the browser tests will fail" >&2
+  else
+    echo "setup.sh: no Chromium at $chromium: the browser tests need it" \
+         "(as root: apt-get install chromium; or set WISAR_CHROMIUM to a Chromium binary)" >&2
+  fi
+fi
 echo "$want" > "$WISAR_VENV/.wisar-stamp"
 echo "setup.sh: environment ready" >&2

@@ -32,6 +32,7 @@ import threading
 import time
 
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -215,6 +216,37 @@ class TeamNode(Node):
     def finish(self, result=True) -> None:
         if not self.finished.done():
             self.finished.set_result(result)
+
+
+class PolledGroup(CallbackGroup):
+    """A callback group the executor never runs: the messages of its subscriptions are
+    taken by their owner with :func:`take_messages` (a recorder or a display takes everything
+    that has arrived a few times a second, one executor turn for all of it instead of one
+    per message)."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+def take_messages(sub) -> list:
+    """Every message waiting in subscription ``sub`` (of a :class:`PolledGroup`), as
+    ``(message, info)`` pairs, ``info`` rmw's message info (``received_timestamp``,
+    ``publication_sequence_number``, ...).  ``message`` is the CDR bytes for a ``raw``
+    subscription."""
+    out = []
+    h = sub.handle
+    with h:
+        while True:
+            r = h.take_message(sub.msg_type, sub.raw)
+            if r is None:
+                return out
+            out.append(r)
 
 
 class CountingPublisher:

@@ -6,8 +6,10 @@ message counts, start time and duration) and one MCAP file, ``<directory name>_0
 the MCAP file the profile is ``ros2``, every channel's messages are CDR (the bytes rclpy puts
 on the wire), every schema is ``ros2msg``: the message's ``.msg`` text followed by each type
 it depends on, each after a line of 80 ``=`` and a line ``MSG: pkg/Type``, the way rosbag2
-writes it.  The MCAP records come from the ``mcap`` package; messages are read back with
-``mcap_ros2``'s decoder, which builds them from the schemas in the file (as Foxglove does).
+writes it.  The MCAP records come from the ``mcap`` package.  Messages are read back as the
+installed message classes (``rclpy.serialization``: the objects a live subscription gives),
+or, for a type that is not installed, with ``mcap_ros2``'s decoder, which builds them from
+the schema in the file as Foxglove does.
 
 :class:`BagWriter` is what the recorder node (:mod:`wisar_sim.recorder_node`) writes with;
 :class:`Bag` reads a bag for the replay (``replay.sh --bag``) and the map (``watch.sh --bag``).
@@ -278,15 +280,40 @@ class Bag:
         return cls(d, topics, counts, dict(info.get('custom_data') or {}), start, start + dur,
                    files)
 
-    def messages(self, topics=None):
+    def messages(self, topics=None, *, from_schema: bool = False):
         """``(topic, log_time_ns, message)`` for every message (of ``topics`` if given), in
-        log-time order, decoded with ``mcap_ros2`` from the schemas in the file."""
+        log-time order.  A message is an instance of its installed class (as a subscription
+        gives it), or, for a type that is not installed or with ``from_schema``, the object
+        ``mcap_ros2`` decodes from the schema in the file (the same fields)."""
         from mcap.reader import make_reader
         from mcap_ros2.decoder import DecoderFactory
         want = None if topics is None else list(topics)
+        schema_decoder = DecoderFactory()
+        decoders: dict[int, object] = {}
         for path in self.files:
             with open(path, 'rb') as f:
-                reader = make_reader(f, decoder_factories=[DecoderFactory()])
-                for _, channel, message, decoded in reader.iter_decoded_messages(
-                        topics=want, log_time_order=True):
-                    yield channel.topic, message.log_time, decoded
+                reader = make_reader(f)
+                for schema, channel, message in reader.iter_messages(topics=want,
+                                                                     log_time_order=True):
+                    dec = decoders.get(channel.id)
+                    if dec is None:
+                        dec = None if from_schema else _installed_decoder(schema.name)
+                        if dec is None:
+                            dec = schema_decoder.decoder_for(channel.message_encoding, schema)
+                        if dec is None:
+                            raise BagError(f'{channel.topic}: cannot decode {schema.name} '
+                                           f'({channel.message_encoding})')
+                        decoders[channel.id] = dec
+                    yield channel.topic, message.log_time, dec(message.data)
+
+
+def _installed_decoder(type_name: str):
+    """CDR -> an instance of the installed message class of ``type_name`` (None when the
+    type is not installed)."""
+    try:
+        from rclpy.serialization import deserialize_message
+        from wisar_msgs_py.ros2cli import load_message_class
+        cls = load_message_class(type_name)
+    except (ImportError, RuntimeError):
+        return None
+    return lambda data: deserialize_message(data, cls)

@@ -30,13 +30,12 @@ import struct
 import sys
 import time
 
-from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from wisar_msgs_py import topics as T
 from wisar_msgs_py.conversions import stamp_ns
-from wisar_msgs_py.node_common import TeamNode, run_node
+from wisar_msgs_py.node_common import PolledGroup, TeamNode, run_node, take_messages
 from wisar_msgs_py.ros2cli import load_message_class
 from wisar_msgs_py.scenario import scenario_text
 from wisar_sim.bag import BagWriter, qos_dict
@@ -46,20 +45,6 @@ POLL_PERIOD_S = 0.05
 #: A message is written once the wall clock is this far past its reception time (ns), so
 #: that every /clock received before it has been taken.
 SETTLE_NS = 50_000_000
-
-
-class PolledGroup(CallbackGroup):
-    """A callback group whose entities the executor never runs: their messages are taken
-    by the owner (:meth:`RecorderNode.poll`)."""
-
-    def can_execute(self, entity) -> bool:
-        return False
-
-    def beginning_execution(self, entity) -> bool:
-        return False
-
-    def ending_execution(self, entity) -> None:
-        pass
 
 
 def _ignore(msg) -> None:  # never called: the executor does not run PolledGroup
@@ -147,21 +132,16 @@ class RecorderNode(TeamNode):
         """Take every message that has arrived; returns how many."""
         n = 0
         clock = self._clock_index
+        pending = self._pending
         for i, (_, sub) in enumerate(self.subs):
-            h = sub.handle
-            with h:
-                while True:
-                    r = h.take_message(sub.msg_type, True)
-                    if r is None:
-                        break
-                    data, info = r
-                    recv = info['received_timestamp']
-                    if i == clock:
-                        j = bisect.bisect_right(self._clock_recv, recv)
-                        self._clock_recv.insert(j, recv)
-                        self._clock_sim.insert(j, clock_ns(data))
-                    self._pending.append((recv, i, data, info['publication_sequence_number']))
-                    n += 1
+            for data, info in take_messages(sub):
+                recv = info['received_timestamp']
+                if i == clock:
+                    j = bisect.bisect_right(self._clock_recv, recv)
+                    self._clock_recv.insert(j, recv)
+                    self._clock_sim.insert(j, clock_ns(data))
+                pending.append((recv, i, data, info['publication_sequence_number']))
+                n += 1
         return n
 
     def _sim_ns(self, recv: int) -> int:

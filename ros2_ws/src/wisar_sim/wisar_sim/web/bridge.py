@@ -1,0 +1,99 @@
+"""The map's ROS node: the team's topics into a :class:`~wisar_sim.web.state.MapState`.
+
+One more node of the team (``/wisar_map``), which only listens: it subscribes to the topics
+the map draws (:func:`~wisar_sim.web.state.map_topics`), with the publishers' reliability
+and durability for what must not be missed (reports, events, plans, curves, terrain) and
+best effort, latest sample only, for the streams it samples (poses, targets, ``/clock``).
+Every :data:`POLL_PERIOD_S` of wall time it takes what has arrived
+(:class:`~wisar_msgs_py.node_common.PolledGroup`, one executor turn for all of it) and hands
+it to :meth:`MapState.ingest`; every :data:`DISCOVER_PERIOD_S` it looks for vehicles it does
+not know yet (``/<vehicle>/pose`` in the graph), so that it can join a running team.
+"""
+
+from __future__ import annotations
+
+import re
+
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+
+from wisar_msgs_py import topics as T
+from wisar_msgs_py.node_common import PolledGroup, take_messages
+from wisar_msgs_py.ros2cli import load_message_class
+from wisar_sim.web.state import map_topics
+
+POLL_PERIOD_S = 0.1
+DISCOVER_PERIOD_S = 1.0
+NODE_NAME = 'wisar_map'
+
+_POSE_TOPIC = re.compile(r'^/((?:uav|ugv)_[1-9][0-9]*)/pose$')
+#: Sampled streams: the latest sample is all the map needs.
+_SAMPLED = T.QosSpec(1, reliable=False)
+#: What must not be missed, deeper than any burst between two polls.
+_DEEP = {T.REPORTS: T.QosSpec(1000, latched=True), T.EVENTS: T.QOS_EVENTS}
+
+
+class BridgeNode(Node):
+    """See the module docstring; ``state``: the MapState to feed; ``vehicles``: names to
+    subscribe to at once (others are discovered)."""
+
+    def __init__(self, state, *, vehicles=(), node_name: str = NODE_NAME, **node_kwargs):
+        node_kwargs.setdefault('start_parameter_services', False)
+        super().__init__(node_name, **node_kwargs)
+        self.state = state
+        self._group = PolledGroup()
+        self._subs: list = []
+        self._topics: set[str] = set()
+        self._qos = {s.name: s for s in T.team_topics(())}
+        self._subscribe(map_topics(()))
+        for v in vehicles:
+            self.add_vehicle(v)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(POLL_PERIOD_S, self.poll, clock=steady)
+        self.create_timer(DISCOVER_PERIOD_S, self.discover, clock=steady)
+
+    def _spec(self, topic):
+        spec = self._qos.get(topic)
+        if spec is None:  # a vehicle topic
+            v = topic.split('/')[1]
+            spec = {s.name: s for s in T.team_topics([v])}[topic]
+        return spec
+
+    def _subscribe(self, topics):
+        for topic in topics:
+            if topic in self._topics:
+                continue
+            spec = self._spec(topic)
+            if topic in _DEEP:
+                qos = _DEEP[topic]
+            elif topic in (T.CLOCK, T.TARGETS) or topic.endswith('/' + T.POSE):
+                qos = _SAMPLED
+            else:
+                qos = spec.qos
+            sub = self.create_subscription(
+                load_message_class(spec.type), topic, lambda m: None, qos.profile(),
+                callback_group=self._group,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+            self._subs.append((topic, sub))
+            self._topics.add(topic)
+
+    def add_vehicle(self, name: str) -> None:
+        self.state.add_vehicle(name)
+        self._subscribe(t for t in map_topics([name]) if t not in map_topics(()))
+
+    def discover(self) -> None:
+        for name, _ in self.get_topic_names_and_types():
+            m = _POSE_TOPIC.match(name)
+            if m and m.group(1) not in self.state.vehicles:
+                self.add_vehicle(m.group(1))
+
+    def poll(self) -> int:
+        """Hand everything that has arrived to the state; returns how many messages."""
+        n = 0
+        ingest = self.state.ingest
+        for topic, sub in self._subs:
+            for msg, _ in take_messages(sub):
+                ingest(topic, msg)
+                n += 1
+        return n

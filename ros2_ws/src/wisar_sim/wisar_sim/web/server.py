@@ -1,0 +1,296 @@
+"""``wisar_watch`` (``scripts/watch.sh``): the search on a map in the browser, live or recorded.
+
+::
+
+    wisar_watch [--port PORT] [--host HOST] [--scenario NAME|FILE]   # join the running team
+    wisar_watch --bag BAG [--port PORT] [--host HOST]                # open a recording
+
+Live, it is one more node of the team (:mod:`wisar_sim.web.bridge`) and the map follows the
+search as it goes; ``run_team.sh --web PORT`` starts it with the team.  With ``--bag`` it
+reads a recording (``run_team.sh --record``) through the same
+:class:`~wisar_sim.web.state.MapState` and the page gets a timeline to scrub.
+
+The page is served at ``http://HOST:PORT/`` (HOST 127.0.0.1 unless told otherwise): the
+static files of ``static/`` (no build step, nothing from outside: the page draws on a canvas
+and asks only this server), the terrain image, and one WebSocket (``/ws``) on which the
+server pushes the records (the page sends nothing that is acted on).  ``/api/records``
+gives the same records as JSON for scripts.  Nothing here commands the team.
+
+aiohttp serves both HTTP and the WebSocket on asyncio: one well-kept library for the two,
+with static files and graceful shutdown built in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import threading
+from pathlib import Path
+
+from aiohttp import WSMsgType, web
+
+PROG = 'wisar_watch'
+STATIC = Path(__file__).resolve().parent / 'static'
+#: Wall seconds between two pushes of new records to a page.
+PUSH_PERIOD_S = 0.2
+#: Records per WebSocket message when a page catches up.
+BATCH = 5000
+CSP = ("default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; "
+       "connect-src 'self'; frame-ancestors 'none'")
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def parse_args(argv):
+    p = _Parser(prog=PROG, description='Watch a search on a map in the browser: join the '
+                                        'running team, or open a recording (--bag).')
+    p.add_argument('--port', type=int, default=8080, help='port (default 8080)')
+    p.add_argument('--host', default='127.0.0.1',
+                   help='address to bind (default 127.0.0.1: this machine only)')
+    src = p.add_mutually_exclusive_group()
+    src.add_argument('--scenario', default=None, metavar='NAME|FILE',
+                     help="the running team's scenario, to subscribe to its vehicles at once "
+                          '(default: find them in the ROS graph)')
+    src.add_argument('--bag', type=Path, default=None, metavar='BAG',
+                     help='open this recording (run_team.sh --record) instead of joining')
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    a = p.parse_args(own)  # ROS arguments (--ros-args ...) go to rclpy
+    if not 1 <= a.port <= 65535:
+        raise UsageError(f'--port: must be between 1 and 65535, got {a.port}')
+    return a
+
+
+class MapServer:
+    """The HTTP and WebSocket server of one :class:`MapState` (``mode`` ``live`` or
+    ``bag``); runs on the asyncio loop it is started on."""
+
+    def __init__(self, state, *, mode: str, host: str = '127.0.0.1', port: int = 8080):
+        self.state, self.mode, self.host, self.port = state, mode, host, port
+        self._clients: dict = {}  # WebSocket -> records already sent
+        self._closing: str | None = None
+        self._runner = None
+        app = web.Application(middlewares=[self._headers])
+        app.router.add_get('/', self._index)
+        app.router.add_get('/favicon.ico', self._icon)
+        app.router.add_get('/terrain.png', self._terrain)
+        app.router.add_get('/api/meta', self._meta)
+        app.router.add_get('/api/records', self._records)
+        app.router.add_get('/ws', self._ws)
+        app.router.add_static('/static/', STATIC, show_index=False)
+        self.app = app
+
+    @web.middleware
+    async def _headers(self, request, handler):
+        resp = await handler(request)
+        resp.headers['Content-Security-Policy'] = CSP
+        resp.headers['X-Content-Type-Options'] = 'nosniff'
+        resp.headers['Cache-Control'] = 'no-store'
+        return resp
+
+    @property
+    def url(self) -> str:
+        return f'http://{self.host}:{self.port}/'
+
+    async def start(self) -> None:
+        self._runner = web.AppRunner(self.app, handle_signals=False, access_log=None)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.host, self.port, reuse_address=True)
+        try:
+            await site.start()
+        except OSError as exc:
+            await self._runner.cleanup()
+            raise UsageError(f'--port: cannot serve on {self.host}:{self.port} '
+                             f'({exc.strerror or exc})') from None
+
+    async def close(self, reason: str = 'stopped') -> None:
+        """Push what is left to every page, tell it why the map stops, close."""
+        self._closing = reason
+        for ws in list(self._clients):
+            try:
+                await self._push(ws)
+                await ws.send_str(json.dumps({'type': 'bye', 'reason': reason}))
+                await ws.close()
+            except (ConnectionError, RuntimeError):
+                pass
+        if self._runner is not None:
+            await self._runner.cleanup()
+
+    def _meta_doc(self) -> dict:
+        return dict(self.state.meta(), mode=self.mode)
+
+    async def _index(self, request):
+        return web.FileResponse(STATIC / 'index.html')
+
+    async def _icon(self, request):
+        return web.FileResponse(STATIC / 'icon.svg', headers={'Content-Type': 'image/svg+xml'})
+
+    async def _terrain(self, request):
+        png = self.state.terrain_png()
+        if png is None:
+            raise web.HTTPNotFound(text='no terrain yet')
+        return web.Response(body=png, content_type='image/png')
+
+    async def _meta(self, request):
+        return web.json_response(self._meta_doc())
+
+    async def _records(self, request):
+        try:
+            since = int(request.query.get('since', '0'))
+        except ValueError:
+            raise web.HTTPBadRequest(text='since: must be a whole number') from None
+        return web.json_response({'meta': self._meta_doc(), 'records': self.state.since(since)})
+
+    async def _push(self, ws) -> None:
+        cursor = self._clients.get(ws, 0)
+        new = self.state.since(cursor)
+        for i in range(0, len(new), BATCH):
+            await ws.send_str(json.dumps({'type': 'records', 'records': new[i:i + BATCH]},
+                                         separators=(',', ':')))
+        self._clients[ws] = cursor + len(new)
+
+    async def _ws(self, request):
+        ws = web.WebSocketResponse(heartbeat=20.0)
+        await ws.prepare(request)
+        self._clients[ws] = 0
+        try:
+            await ws.send_str(json.dumps({'type': 'hello', 'meta': self._meta_doc()}))
+            known = list(self.state.vehicles)
+            while not ws.closed and self._closing is None:
+                await self._push(ws)
+                if self.state.vehicles != known:
+                    known = list(self.state.vehicles)
+                    await ws.send_str(json.dumps({'type': 'hello', 'meta': self._meta_doc()}))
+                try:
+                    msg = await ws.receive(timeout=PUSH_PERIOD_S)
+                except asyncio.TimeoutError:
+                    continue
+                if msg.type in (WSMsgType.CLOSE, WSMsgType.CLOSING, WSMsgType.CLOSED,
+                                WSMsgType.ERROR):
+                    break
+                # anything a page sends is ignored: the map commands nothing
+        except (ConnectionError, RuntimeError):
+            pass
+        finally:
+            self._clients.pop(ws, None)
+        return ws
+
+
+# ----------------------------------------------------------------------------- running
+def _serve_bag(args) -> int:
+    from wisar_sim.bag import Bag, BagError
+    from wisar_sim.web.state import state_from_bag
+    try:
+        bag = Bag.open(args.bag)
+    except BagError as exc:
+        print(f'{PROG}: --bag: {exc}', file=sys.stderr)
+        return 2
+    print(f'{PROG}: reading {bag.directory} ...', flush=True)
+    state = state_from_bag(bag)
+    server = MapServer(state, mode='bag', host=args.host, port=args.port)
+
+    async def run():
+        await server.start()
+        print(f'{PROG}: {len(state)} records; map at {server.url} (Ctrl-C to stop)',
+              flush=True)
+        try:
+            await asyncio.Event().wait()
+        finally:
+            await server.close('the player was stopped')
+
+    try:
+        asyncio.run(run())
+    except UsageError as exc:
+        print(f'{PROG}: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def _serve_live(args, argv) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from wisar_sim.web.bridge import BridgeNode
+    from wisar_sim.web.state import MapState
+
+    vehicles, title, n_true = (), 'live', None
+    if args.scenario is not None:
+        from wisar_msgs_py.scenario import ScenarioError, load_scenario
+        try:
+            sc = load_scenario(args.scenario)
+        except ScenarioError as exc:
+            print(f'{PROG}: {str(exc).splitlines()[0]}', file=sys.stderr)
+            return 2
+        vehicles = [v.name for v in sc.team.vehicles]
+        title, n_true = sc.name, int(sc.target.true_count)
+    state = MapState(vehicles, title=title, n_true=n_true)
+    server = MapServer(state, mode='live', host=args.host, port=args.port)
+    loop = asyncio.new_event_loop()
+    started = threading.Event()
+    failure: list = []
+
+    def serve():
+        asyncio.set_event_loop(loop)
+        try:
+            loop.run_until_complete(server.start())
+        except UsageError as exc:
+            failure.append(exc)
+            started.set()
+            return
+        started.set()
+        loop.run_forever()
+
+    thread = threading.Thread(target=serve, name='map-server', daemon=True)
+    thread.start()
+    started.wait()
+    if failure:
+        print(f'{PROG}: {failure[0]}', file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = BridgeNode(state, vehicles=vehicles)
+        print(f'{PROG}: map at {server.url} (Ctrl-C to stop)', flush=True)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.poll()  # what came in since the last poll
+        fut = asyncio.run_coroutine_threadsafe(server.close('the team has stopped'), loop)
+        try:
+            fut.result(timeout=2.0)
+        except Exception:  # noqa: BLE001 - leaving anyway
+            pass
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(timeout=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = parse_args(argv)
+    except UsageError as exc:
+        print(f'{PROG}: {exc}', file=sys.stderr)
+        return 2
+    if args.bag is not None:
+        return _serve_bag(args)
+    return _serve_live(args, [sys.argv[0]] + argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
