@@ -184,7 +184,10 @@ def published_counts(logs: Path) -> dict:
 
 
 def read_bag(bag: Path):
-    """(metadata, {topic: type}, {topic: [(log_time, message)]}) through rosbags."""
+    """Through rosbags: ``(reader facts, {topic: type}, {topic: [(log_time, message)]},
+    {type: definition})``; the facts are the message count, ROS distribution, offered QoS
+    profiles by topic and the metadata.yaml mapping."""
+    import yaml
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -193,9 +196,12 @@ def read_bag(bag: Path):
         types = {c.topic: c.msgtype for c in r.connections}
         for c, t, raw in r.messages():
             msgs.setdefault(c.topic, []).append((t, store.deserialize_cdr(raw, c.msgtype)))
-        meta = dict(r.metadata)
+        facts = {'message_count': r.message_count, 'ros_distro': r.ros_distro,
+                 'qos': {c.topic: c.ext.offered_qos_profiles for c in r.connections},
+                 'metadata': yaml.safe_load((Path(bag) / 'metadata.yaml').read_text())[
+                     'rosbag2_bagfile_information']}
         defs = {c.msgtype: c.msgdef for c in r.connections}
-    return meta, types, msgs, defs
+    return facts, types, msgs, defs
 
 
 @pytest.fixture(scope='module')
@@ -230,16 +236,17 @@ def test_bag_lists_every_team_topic_with_its_type(run, bag_contents):
     # and every topic any node of the run published on is there (the recorder's own
     # heartbeat aside)
     assert set(published_counts(run['logs'])) - set(types) == {T.RECORDER_HEARTBEAT}
-    assert meta['storage_identifier'] == 'mcap' and meta['version'] == 9
-    assert meta['relative_file_paths'] == ['bag_0.mcap']
+    info = meta['metadata']
+    assert info['storage_identifier'] == 'mcap' and info['version'] == 9
+    assert info['relative_file_paths'] == ['bag_0.mcap']
     assert (run['bag'] / 'bag_0.mcap').is_file()
     assert meta['ros_distro'] == 'jazzy'
-    # the QoS the publishers offered, from the graph
-    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
-           for t in meta['topics_with_message_count']}
-    assert [q['durability'] for q in qos[T.EVENTS]] == ['transient_local']
-    assert [q['reliability'] for q in qos[T.REPORTS]] == ['reliable'] * 13
-    assert [q['durability'] for q in qos['/uav_1/pose']] == ['volatile']
+    assert meta['message_count'] == sum(len(v) for v in msgs.values())
+    # the QoS the publishers offered, from the graph, as rosbags reads them
+    qos = meta['qos']
+    assert [q.durability.name for q in qos[T.EVENTS]] == ['TRANSIENT_LOCAL']
+    assert [q.reliability.name for q in qos[T.REPORTS]] == ['RELIABLE'] * 13
+    assert [q.durability.name for q in qos['/uav_1/pose']] == ['VOLATILE']
 
 
 def test_bag_holds_every_message_the_nodes_published(run, bag_contents):
@@ -339,12 +346,12 @@ def test_recording_opens_on_the_map_with_a_timeline(run, module_procs, browser):
                                 name='watch_bag')
     page = Page(browser, f'http://127.0.0.1:{port}/')
     try:
-        page.open(page.origin + '/?t=8083', START_S)
+        page.open(page.origin + '/?t=8100', START_S)
         pg = page.page
         pg.wait_for_selector('#status[data-status="recording"]')
         pg.wait_for_selector('#vehicles li:nth-child(13)')
         pg.wait_for_selector('#sim-time:not(:empty)')
-        assert pg.inner_text('#sim-time') == '8083 s'
+        assert pg.inner_text('#sim-time') == '8100 s'
         assert page.attrs('[data-event]', 'data-event') == ['detection', 'dispatch']
         modes = dict(zip(page.attrs('[data-vehicle]', 'data-vehicle'),
                          page.attrs('[data-vehicle]', 'data-mode')))
@@ -377,8 +384,8 @@ def test_interrupted_run_leaves_a_readable_bag(procs, tmp_path):
         assert team.wait_exit(30) == 130, team.describe()
     finally:
         watch.close()
-    meta, types, msgs, _ = read_bag(bag)
-    assert meta['message_count'] == sum(len(v) for v in msgs.values()) > 0
+    facts, types, msgs, _ = read_bag(bag)
+    assert facts['message_count'] == sum(len(v) for v in msgs.values()) > 0
     assert '/world/elevation' in msgs and len(msgs['/clock']) >= 50
     clock = [m.clock.sec for _, m in msgs['/clock']]
     assert clock == list(range(8000, 8000 + len(clock)))  # every step, none missing

@@ -13,7 +13,8 @@ any time it is asked for (the live end, or a time on the recording's timeline):
 * ``mode``: a vehicle's mode, from its reports on ``/search/reports`` (when it changes);
 * ``sighting``: ``/<v>/sightings``, the targets a UAV reports (its track);
 * ``aim``: ``/<v>/target``, the target estimate the coordinator sends an interceptor;
-* ``curves``: ``/search/iso_curves``, one polyline per percentile with its colour;
+* ``curves``: ``/search/iso_curves``, one polyline per percentile with its colour (the 0 %
+  one, a point, marked ``lkp``);
 * ``targets``: ``/world/targets``, the ground truth (true targets first);
 * ``event``: ``/search/events``, the event as published;
 * ``terrain``: the three ``/world/*`` grids, drawn into one image (:meth:`terrain_png`) the
@@ -176,7 +177,10 @@ class MapState:
             colour = '#%02x%02x%02x' % tuple(int(round(255 * min(max(float(a), 0.0), 1.0)))
                                              for a in (c.r, c.g, c.b))
             pts = [[_r(p.x, 1), _r(p.y, 1)] for p in mk.points]
-            lines.append({'label': mk.text, 'colour': colour, 'pts': pts})
+            if pts and all(q == pts[0] for q in pts):  # the 0 % curve: the LKP itself
+                lines.append({'label': mk.text, 'colour': colour, 'pts': pts[:1], 'lkp': True})
+            else:
+                lines.append({'label': mk.text, 'colour': colour, 'pts': pts})
         if t is not None:
             self._add({'k': 'curves', 't': t, 'lines': lines})
 

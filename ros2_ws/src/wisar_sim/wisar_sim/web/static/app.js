@@ -228,11 +228,11 @@ function draw(T) {
   // iso-probability curves (how many are drawn, and whether the terrain is, are kept on
   // the canvas element for scripts and tests: data-curves, data-terrain)
   const c = latest(S.curves, T);
-  canvas.dataset.curves = c ? c.lines.filter((ln) => ln.pts.length >= 3).length : 0;
+  canvas.dataset.curves = c ? c.lines.filter((ln) => !ln.lkp).length : 0;
   canvas.dataset.terrain = S.terrainImg ? 'shown' : 'none';
   if (c) {
     for (const ln of c.lines) {
-      if (ln.pts.length < 3) {  // the 0 % curve: the LKP
+      if (ln.lkp) {  // the 0 % curve: the LKP
         const p = ln.pts[0]; if (!p) continue;
         const [X, Y] = toScreen(p[0], p[1]);
         ctx.beginPath(); ctx.moveTo(X - 6, Y - 6); ctx.lineTo(X + 6, Y + 6); ctx.moveTo(X + 6, Y - 6); ctx.lineTo(X - 6, Y + 6);
