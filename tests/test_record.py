@@ -155,13 +155,15 @@ def run(module_procs, browser, tmp_path_factory):
         shown['sim_time'] = pg.inner_text('#sim-time')
         shown['modes'] = dict(zip(page.attrs('[data-vehicle]', 'data-vehicle'),
                                   page.attrs('[data-vehicle]', 'data-mode')))
-        shown['events'] = page.attrs('[data-event]', 'data-event')
         shown['terrain'] = pg.get_attribute('#map', 'data-terrain')
         pg.screenshot(path=str(base / 'live.png'))
         assert team.wait_exit(START_S) == 0, team.describe()
         rosproc.wait_for(lambda: 'found' in watch.received, 10, 'the observer\'s found event')
         shown['found_received_at'] = watch.received['found']
+        # the team has stopped: the map was told, and has every event (the page keeps them)
+        pg.wait_for_selector('#status[data-status="ended"]', timeout=30000)
         shown['status'] = pg.inner_text('#status')
+        shown['events'] = page.attrs('[data-event]', 'data-event')
         shown['foreign'] = page.foreign_requests()
         shown['errors'] = list(page.errors)
         pg.close()

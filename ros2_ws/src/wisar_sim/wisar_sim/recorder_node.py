@@ -133,9 +133,10 @@ class RecorderNode(TeamNode):
         n = 0
         clock = self._clock_index
         pending = self._pending
+        now = time.time_ns()
         for i, (_, sub) in enumerate(self.subs):
             for data, info in take_messages(sub):
-                recv = info['received_timestamp']
+                recv = info['received_timestamp'] or now  # (an rmw that does not stamp)
                 if i == clock:
                     j = bisect.bisect_right(self._clock_recv, recv)
                     self._clock_recv.insert(j, recv)

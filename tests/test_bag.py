@@ -1,0 +1,269 @@
+"""rosbag2/MCAP writing and reading (wisar_sim.bag), the recorder's log times, the map's
+records (wisar_sim.web.state) and the command lines' refusals; no team processes.
+
+Bags written here are read back with rosbags, a reader independent of the writer."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from wisar_msgs_py import conversions as C
+from wisar_msgs_py import topics as T
+
+TEAM = [f'uav_{i}' for i in range(1, 4)] + [f'ugv_{i}' for i in range(1, 11)]
+
+
+def _store():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+# ------------------------------------------------------------------------------- schemas
+def test_message_definitions_are_the_types_with_every_dependency():
+    from rosbags.typesys import get_types_from_msg
+    from wisar_sim.bag import SEPARATOR, message_definition
+    store = _store()
+    for typ in sorted({s.type for s in T.team_topics(TEAM)}):
+        text = message_definition(typ)
+        parsed = get_types_from_msg(text, typ)
+        # every type the message needs, each once, as the ROS 2 Jazzy type store has it
+        for name, fields in parsed.items():
+            assert store.fielddefs[name] == fields, (typ, name)
+        headers = re.findall(r'^MSG: (\S+)$', text, flags=re.M)
+        assert len(headers) == len(set(headers)) == len(parsed) - 1, typ
+        assert text.count('\n' + SEPARATOR + '\nMSG: ') == len(headers)
+        assert len(SEPARATOR) == 80 and set(SEPARATOR) == {'='}
+    # the top-level text comes first, unchanged: the .msg file itself
+    path = message_definition('nav_msgs/msg/Path')
+    assert path.startswith('# An array of poses that represents a Path')
+    assert path.index('MSG: geometry_msgs/PoseStamped') < path.index('MSG: std_msgs/Header')
+
+
+def test_an_unknown_type_has_no_definition():
+    from wisar_sim.bag import BagError, message_definition
+    with pytest.raises(BagError, match='no_such_msgs/msg/Thing: no .msg definition'):
+        message_definition('no_such_msgs/msg/Thing')
+
+
+# ------------------------------------------------------------------------------- writer
+def test_a_written_bag_reads_back_with_rosbags(tmp_path):
+    from geometry_msgs.msg import PoseStamped  # noqa: F401
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import Reader
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+    from wisar_sim.bag import Bag, BagWriter, qos_dict
+
+    latched = qos_dict(QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                  durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    w = BagWriter(tmp_path / 'b', custom_data={'k': 'v'})
+    poses = w.add_topic('/uav_1/pose', 'geometry_msgs/msg/PoseStamped', [qos_dict(QoSProfile(depth=10))])
+    clock = w.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [])
+    ev = w.add_topic('/search/events', 'std_msgs/msg/String', [latched])
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-1000, 1000, (20, 2))
+    for k in range(20):
+        t = 8000.0 + k
+        c = Clock()
+        c.clock = C.to_stamp(t)
+        w.write(clock, C.stamp_ns(t), serialize_message(c))
+        w.write(poses, C.stamp_ns(t), serialize_message(C.pose_stamped(xy[k], t)))
+    w.write(ev, C.stamp_ns(8019.0), serialize_message(String(data='{"t": 8019.0, "type": "x"}')))
+    w.close()
+    assert sorted(p.name for p in (tmp_path / 'b').iterdir()) == ['b_0.mcap', 'metadata.yaml']
+    store = _store()
+    with Reader(tmp_path / 'b') as r:
+        assert r.message_count == 41 and r.ros_distro == 'jazzy'
+        assert r.start_time == C.stamp_ns(8000.0) and r.duration == C.stamp_ns(19.0) + 1
+        assert r.storage.metadata.custom == {'k': 'v'}
+        conns = {c.topic: c for c in r.connections}
+        q = conns['/search/events'].ext.offered_qos_profiles[0]
+        assert (q.reliability.name, q.durability.name, q.depth) == ('RELIABLE',
+                                                                    'TRANSIENT_LOCAL', 1)
+        got = [(t, store.deserialize_cdr(raw, c.msgtype)) for c, t, raw in
+               r.messages(connections=[conns['/uav_1/pose']])]
+    assert [t for t, _ in got] == [C.stamp_ns(8000.0 + k) for k in range(20)]
+    np.testing.assert_array_equal([(m.pose.position.x, m.pose.position.y) for _, m in got], xy)
+    # our own reader: installed classes, and the schema decoder, agree
+    bag = Bag.open(tmp_path / 'b')
+    a = [(tp, t, m.pose.position.x) for tp, t, m in bag.messages(['/uav_1/pose'])]
+    b = [(tp, t, m.pose.position.x) for tp, t, m in bag.messages(['/uav_1/pose'],
+                                                                from_schema=True)]
+    assert a == b and len(a) == 20
+
+
+def test_a_bag_is_never_written_over(tmp_path):
+    from wisar_sim.bag import BagError, BagWriter
+    (tmp_path / 'b').mkdir()
+    with pytest.raises(BagError, match='already exists'):
+        BagWriter(tmp_path / 'b')
+
+
+def test_reading_something_that_is_not_a_bag_is_refused(tmp_path):
+    from wisar_sim.bag import Bag, BagError
+    with pytest.raises(BagError, match='not a bag directory'):
+        Bag.open(tmp_path / 'nothing')
+    (tmp_path / 'd').mkdir()
+    (tmp_path / 'd' / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
+    with pytest.raises(BagError, match='not rosbag2 metadata'):
+        Bag.open(tmp_path / 'd')
+
+
+def test_clock_time_from_cdr():
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from wisar_sim.recorder_node import clock_ns
+    c = Clock()
+    c.clock = C.to_stamp(8123.456789)
+    assert clock_ns(serialize_message(c)) == C.stamp_ns(8123.456789)
+
+
+# ------------------------------------------------------------------------------- recorder
+@pytest.mark.ros
+def test_recorder_logs_messages_at_the_simulated_time_they_arrived(ros_context, ros_executor,
+                                                                   ros_node, tmp_path):
+    """A pose that arrives after /clock t is logged at t (not at its stamp, nor at wall
+    time); one that comes before any /clock at the scenario's start."""
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.parameter import Parameter
+    from rosbags.rosbag2 import Reader
+    from rosgraph_msgs.msg import Clock
+    from wisar_sim.recorder_node import RecorderNode
+
+    import rosproc
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('bag_dir', value=str(tmp_path / 'bag'))])
+    ros_executor.add_node(rec)
+    pub = ros_node('fake_team', start_parameter_services=False)
+    clock = pub.create_publisher(Clock, T.CLOCK, T.QOS_CLOCK_PUB.profile())
+    pose = pub.create_publisher(PoseStamped, '/uav_1/pose', T.QOS_POSE.profile())
+    sub_of = dict((s.name, sub) for s, sub in rec.subs)
+    rosproc.spin_until(ros_executor, lambda: sub_of[T.CLOCK].get_publisher_count() >= 1
+                       and sub_of['/uav_1/pose'].get_publisher_count() >= 1
+                       and pose.get_subscription_count() >= 1
+                       and clock.get_subscription_count() >= 1, 20, 'the recorder matched')
+    pose.publish(C.pose_stamped((1.0, 2.0), 7000.0))  # before any /clock
+    rosproc.spin_until(ros_executor, lambda: rec.take_all() or None, 10, 'the first pose')
+    for t, stamp in ((8000.0, 9999.0), (8001.0, 5.0)):
+        c = Clock()
+        c.clock = C.to_stamp(t)
+        clock.publish(c)
+        pose.publish(C.pose_stamped((t, 0.0), stamp))
+    n = [0]
+    rosproc.spin_until(ros_executor, lambda: (n.__setitem__(0, n[0] + rec.take_all()),
+                                              n[0] >= 4)[1], 10, 'two clocks and two poses')
+    ros_executor.remove_node(rec)
+    rec.destroy_node()
+    with Reader(tmp_path / 'bag') as r:
+        conn = {c.topic: c for c in r.connections}
+        logged = [(t, _store().deserialize_cdr(raw, c.msgtype).pose.position.x)
+                  for c, t, raw in r.messages(connections=[conn['/uav_1/pose']])]
+        assert len(r.connections) == len(T.team_topics(TEAM))  # every topic listed
+    assert logged == [(C.stamp_ns(8000.0), 1.0), (C.stamp_ns(8000.0), 8000.0),
+                      (C.stamp_ns(8001.0), 8001.0)]
+    del rclpy
+
+
+# ------------------------------------------------------------------------------- map records
+def test_map_records_from_messages():
+    from nav_msgs.msg import Odometry  # noqa: F401
+    from std_msgs.msg import String
+    from wisar_msgs_py.types import Event, Trajectory
+    from wisar_sim.web.state import PATH_POINTS, MapState
+
+    s = MapState(['uav_1'], title='t', n_true=1)
+    s.ingest('/uav_1/pose', C.pose_stamped((10.0, -5.0), 8001.0, heading_rad=0.5))
+    t = np.arange(8000.0, 8000.0 + 1000.0)
+    traj = Trajectory(t, np.stack([t - 8000.0, np.zeros_like(t)], axis=1))
+    s.ingest('/uav_1/path', C.trajectory_to_path(traj, stamp_s=8000.0))
+    for k, mode in enumerate(['search', 'search', 'track', 'track']):
+        s.ingest(T.REPORTS, String(data=json.dumps({'vehicle': 'ugv_2', 'k': k, 't': 8000.0 + k,
+                                                    'mode': mode})))
+    s.ingest(T.EVENTS, C.event_to_string(Event('found', 8003.0, {'ugv': 'ugv_2'})))
+    s.ingest('/uav_1/pose', C.pose_stamped((float('nan'), 0.0), 8002.0))  # dropped
+    recs = s.since(0)
+    pose = recs[0]
+    assert pose == {'k': 'pose', 't': 8001.0, 'v': 'uav_1', 'x': 10.0, 'y': -5.0, 'yaw': 0.5}
+    path = next(r for r in recs if r['k'] == 'path')
+    assert len(path['pts']) == PATH_POINTS
+    assert path['pts'][0] == [0.0, 0.0, 8000.0] and path['pts'][-1] == [999.0, 0.0, 8999.0]
+    modes = [(r['t'], r['v'], r['mode']) for r in recs if r['k'] == 'mode']
+    assert modes == [(8000.0, 'ugv_2', 'search'), (8002.0, 'ugv_2', 'track')]
+    assert s.vehicles == ['uav_1', 'ugv_2']  # found in the reports
+    ev = next(r for r in recs if r['k'] == 'event')
+    assert ev == {'t': 8003.0, 'type': 'found', 'ugv': 'ugv_2', 'k': 'event'}
+    assert s.dropped == 1
+
+
+def test_map_curves_mark_the_lkp():
+    from wisar_coordinator.context import MissionContext
+    from wisar_msgs_py.scenario import load_scenario
+    from wisar_sim.web.state import MapState
+    ctx = MissionContext.from_scenario(load_scenario('example1'))
+    s = MapState()
+    s.ingest(T.ISO_CURVES, C.curves_to_markers(ctx.curves, 8100.0, (0, 50, 100)))
+    (rec,) = s.since(0)
+    lkp, mid, out = rec['lines']
+    assert lkp.get('lkp') and lkp['pts'] == [[0.0, 0.0]] and lkp['label'] == '0%'
+    assert not mid.get('lkp') and len(mid['pts']) == 181 and out['label'] == '100%'
+    r_mid = np.hypot(*np.array(mid['pts']).T)
+    r_out = np.hypot(*np.array(out['pts']).T)
+    assert np.all(r_out > r_mid)
+
+
+# ------------------------------------------------------------------------------- refusals
+@pytest.mark.parametrize('argv, problem', [
+    (['--port', '0'], '--port: must be between 1 and 65535'),
+    (['--bag', '/nonexistent/bag'], '--bag: /nonexistent/bag: not a bag directory'),
+    (['--prot', '80'], 'unrecognized arguments: --prot'),
+])
+def test_watch_refuses_bad_options(argv, problem, capsys):
+    from wisar_sim.web.server import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and problem in err[0], err
+
+
+def test_watch_refuses_a_port_in_use(tmp_path, capsys):
+    import socket
+    from wisar_sim.web.server import main
+    from wisar_sim.bag import BagWriter
+    w = BagWriter(tmp_path / 'b')
+    w.close()
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(['--bag', str(tmp_path / 'b'), '--port', str(port)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith(f'wisar_watch: --port: cannot serve on 127.0.0.1:{port}'), err
+
+
+def test_replay_refuses_a_bag_it_cannot_draw(tmp_path, capsys):
+    from wisar_sim.bag import BagWriter
+    from wisar_sim.replay import main
+    assert main(['--bag', str(tmp_path / 'none'), '--out', str(tmp_path / 'o')]) == 2
+    w = BagWriter(tmp_path / 'b')  # no scenario in its metadata
+    w.close()
+    assert main(['--bag', str(tmp_path / 'b'), '--out', str(tmp_path / 'o')]) == 2
+    assert main(['--bag', str(tmp_path / 'b'), '--seed', '3', '--out', str(tmp_path / 'o')]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert 'not a bag directory' in err[0]
+    assert 'was not recorded by run_team.sh --record' in err[1]
+    assert '--seed and --method do not apply' in err[2]
+
+
+def test_run_team_refuses_bad_recording_options(tmp_path, capsys):
+    from wisar_sim.team import main
+    (tmp_path / 'there').mkdir()
+    assert main(['--record', str(tmp_path / 'there')]) == 2
+    assert main(['--web', '70000']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0].endswith('already exists (a bag goes into a new directory)')
+    assert '--web: must be a port number between 1 and 65535, got 70000' in err[1]
