@@ -22,6 +22,23 @@ def _store():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+def closure(store, name: str) -> set:
+    """``name`` and every message type it uses, transitively, by the type store."""
+    from rosbags.interfaces import Nodetype
+    out, todo = set(), [name]
+    while todo:
+        n = todo.pop()
+        if n in out:
+            continue
+        out.add(n)
+        for _, (kind, args) in store.fielddefs[n][1]:
+            if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+                kind, args = args[0]
+            if kind == Nodetype.NAME:
+                todo.append(args)
+    return out
+
+
 # ------------------------------------------------------------------------------- schemas
 def test_message_definitions_are_the_types_with_every_dependency():
     from rosbags.typesys import get_types_from_msg
@@ -31,6 +48,7 @@ def test_message_definitions_are_the_types_with_every_dependency():
         text = message_definition(typ)
         parsed = get_types_from_msg(text, typ)
         # every type the message needs, each once, as the ROS 2 Jazzy type store has it
+        assert set(parsed) == closure(store, typ), typ
         for name, fields in parsed.items():
             assert store.fielddefs[name] == fields, (typ, name)
         headers = re.findall(r'^MSG: (\S+)$', text, flags=re.M)

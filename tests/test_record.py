@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import rosproc
+from test_bag import closure
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -305,6 +306,7 @@ def test_schemas_are_complete_message_definitions(bag_contents):
         md = defs[msgtype]
         text = md.data if hasattr(md, 'data') else md
         parsed = get_types_from_msg(text, msgtype)
+        assert set(parsed) == closure(store, msgtype), msgtype
         for name, fields in parsed.items():
             assert store.fielddefs[name] == fields, name
 
