@@ -32,7 +32,9 @@ Decisions, in the order they are taken within a step:
    involved in an interception is re-planned by the team planner on the curves restarted
    at the clue; the vehicles that resume later re-plan their own share on the new curves
    (the ``epoch`` of their commands).
-7. **End**: at ``t_end`` the search ends (``search_end``).
+7. **End**: at ``t_end`` the search ends.  Every event log ends with exactly one
+   ``search_end`` event, after ``found`` too; its ``reason`` is ``found`` or ``time_up``
+   (:data:`END_REASONS`), so a monitor can wait for that one event.
 
 Reports may be left out for vehicles that follow their plan with nothing to say (the
 headless engine does this between events); ``position_source(name, k)`` then gives such a
@@ -82,6 +84,10 @@ def intercept_time(d_xy, v_t_xy, speed_mps: float) -> float:
 #: Outcome labels (``found['how']``).
 HOW_UAV_THEN_UGV = 'uav_then_ugv'
 HOW_UGV_ONLY = 'ugv_only'
+#: Why a search ended (the ``reason`` of its ``search_end`` event, the last of every log).
+END_FOUND = 'found'
+END_TIME_UP = 'time_up'
+END_REASONS = (END_FOUND, END_TIME_UP)
 
 
 @dataclass
@@ -338,19 +344,20 @@ class Coordinator:
 
         # 7. end
         if k >= self.ctx.n_steps:
-            self.done = True
-            ev.append(Event('search_end', t, {'found': False}))
-            cmds.extend(Command(n, k, 'end') for n in self.names if self.alive[n])
+            self._finish(k, t, END_TIME_UP, cmds, ev)
         return cmds, ev
 
-    def vehicle_lost(self, name: str, k: int, t: float) -> tuple[list[Command], list[Event]]:
-        """A vehicle stopped answering: drop it, hand its interception on, re-plan the rest."""
+    def vehicle_lost(self, name: str, k: int, t: float, reason: str = 'heartbeat'
+                     ) -> tuple[list[Command], list[Event]]:
+        """A vehicle stopped answering: drop it, hand its interception on, re-plan the rest.
+        ``reason``: ``heartbeat`` (silent) or ``stalled`` (beating, but its step does not
+        come)."""
         cmds: list[Command] = []
         ev: list[Event] = []
         if self.done or not self.alive.get(name, False):
             return cmds, ev
         self.alive[name] = False
-        ev.append(Event('agent_lost', t, {'vehicle': name}))
+        ev.append(Event('agent_lost', t, {'vehicle': name, 'reason': reason}))
         if name in self.tracks:
             self._abort(self.tracks[name], 'uav_lost', k, t, cmds, ev)
         if name in self.busy:
@@ -358,6 +365,24 @@ class Coordinator:
             if tr is not None:
                 tr.ugv = None
         self._replan_free(k, t, cmds, ev, reason='agent_lost')
+        return cmds, ev
+
+    def vehicle_rejoined(self, name: str, k: int, t: float, position=None
+                         ) -> tuple[list[Command], list[Event]]:
+        """A vehicle declared lost answers again: it is back in the team, at ``position``
+        (its last reported next position, default the last one this coordinator took), and
+        the free vehicles, it among them, are re-planned from step ``k`` as after a loss
+        (``agent_rejoined``, then ``replan`` with reason ``agent_rejoined``).  Whatever it
+        was doing when it was lost was handed on then: it comes back free."""
+        cmds: list[Command] = []
+        ev: list[Event] = []
+        if self.done or name not in self.alive or self.alive[name]:
+            return cmds, ev
+        self.alive[name] = True
+        if position is not None:
+            self.positions[name] = (float(position[0]), float(position[1]))
+        ev.append(Event('agent_rejoined', t, {'vehicle': name}))
+        self._replan_free(k, t, cmds, ev, reason='agent_rejoined')
         return cmds, ev
 
     # ------------------------------------------------------------------ actions
@@ -373,7 +398,13 @@ class Coordinator:
                       't_detect': tr.t_detect_s if tr is not None else None}
         ev.append(Event('found', t, {'uav': uav, 'ugv': ugv, 'position': idn.position,
                                      'how': how}))
+        self._finish(k, t, END_FOUND, cmds, ev)
+
+    def _finish(self, k, t, reason, cmds, ev):
+        """The search is over: the one ``search_end`` event of the log (its last), and an
+        ``end`` command to every live vehicle."""
         self.done = True
+        ev.append(Event('search_end', t, {'reason': reason, 'found': reason == END_FOUND}))
         cmds.extend(Command(n, k, 'end') for n in self.names if self.alive[n])
 
     def _end_track(self, tr, k, t, cmds, ev, *, reason):

@@ -31,6 +31,8 @@ CLOCK = '/clock'
 OBSTACLES = '/world/obstacles'
 TREE_COVER = '/world/tree_cover'
 ELEVATION = '/world/elevation'
+#: The elevation in metres (sensor_msgs/Image, 32FC1, the cells of the grids above; latched).
+ELEVATION_M = '/world/elevation_m'
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
 TARGETS = '/world/targets'
 #: Step records (std_msgs/String, one JSON object each).
@@ -167,6 +169,7 @@ def team_topics(vehicles) -> tuple[TopicSpec, ...]:
            TopicSpec(OBSTACLES, grid, QOS_LATCHED),
            TopicSpec(TREE_COVER, grid, QOS_LATCHED),
            TopicSpec(ELEVATION, grid, QOS_LATCHED),
+           TopicSpec(ELEVATION_M, 'sensor_msgs/msg/Image', QOS_LATCHED),
            TopicSpec(TARGETS, 'geometry_msgs/msg/PoseArray', QOS_POSE),
            TopicSpec(OBSERVATIONS, string, QOS_STEP),
            TopicSpec(REPORTS, string, QOS_REPORTS_PUB, publishers=len(names)),
@@ -193,3 +196,7 @@ def team_topics(vehicles) -> tuple[TopicSpec, ...]:
 #: application heartbeat alone (Nav2 bond style).
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_TIMEOUT_S = 1.5
+#: A live vehicle whose report is this late (s of wall time) while it still beats is stuck in
+#: a computation (lost, reason ``stalled``).  Far above any step's own work: a UAV's resume
+#: re-plan takes well under a second.
+STEP_TIMEOUT_S = 20.0

@@ -41,7 +41,7 @@ from wisar_msgs_py.scenario import scenario_text
 from wisar_sim.bag import BagWriter, qos_dict
 
 #: Wall seconds between two takes of everything that has arrived.
-POLL_PERIOD_S = 0.05
+POLL_PERIOD_S = 0.1
 #: A message is written once the wall clock is this far past its reception time (ns), so
 #: that every /clock received before it has been taken.
 SETTLE_NS = 50_000_000
@@ -94,7 +94,7 @@ class RecorderNode(TeamNode):
         self._pending: list = []  # (received_ns, sub index, cdr, sequence)
         self._clock_recv: list[int] = []  # reception times of /clock messages (sorted)
         self._clock_sim: list[int] = []  # and their times
-        self.stats = {'polls': 0, 'poll_s': 0.0}
+        self.stats = {'polls': 0, 'poll_s': 0.0, 'take_s': 0.0, 'write_s': 0.0}
         self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
         self.get_logger().info(f'recorder: {len(self.subs)} topics into {self.bag.directory}')
 
@@ -166,11 +166,16 @@ class RecorderNode(TeamNode):
             write(self._topics[i] or self._topic(i), t, data, sequence=seq or 0)
 
     def poll(self):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         self.take_all()
+        t1 = time.thread_time()
         self.flush(time.time_ns() - SETTLE_NS)
-        self.stats['polls'] += 1
-        self.stats['poll_s'] += time.perf_counter() - t0
+        t2 = time.thread_time()
+        st = self.stats
+        st['polls'] += 1
+        st['take_s'] += t1 - t0
+        st['write_s'] += t2 - t1
+        st['poll_s'] += t2 - t0
 
     def destroy_node(self):
         if not self.bag.closed:
@@ -184,7 +189,9 @@ class RecorderNode(TeamNode):
             st = self.stats
             print(f'[recorder] wrote {self.bag.message_count} messages on '
                   f'{len(self.bag.topics)} topics to {self.bag.directory} '
-                  f'({st["polls"]} polls, {st["poll_s"]:.2f} s)', file=sys.stderr, flush=True)
+                  f'({st["polls"]} polls: {st["poll_s"]:.2f} CPU s, taking {st["take_s"]:.2f} s, '
+                  f'writing {st["write_s"]:.2f} s; {time.process_time():.2f} CPU s in all)',
+                  file=sys.stderr, flush=True)
         return super().destroy_node()
 
 

@@ -1,9 +1,11 @@
 """The map's ROS node: the team's topics into a :class:`~wisar_sim.web.state.MapState`.
 
 One more node of the team (``/wisar_map``), which only listens: it subscribes to the topics
-the map draws (:func:`~wisar_sim.web.state.map_topics`), with the publishers' reliability
-and durability for what must not be missed (reports, events, plans, curves, terrain) and
-best effort, latest sample only, for the streams it samples (poses, targets, ``/clock``).
+the map draws (:func:`~wisar_sim.web.state.map_topics`), reliable and transient-local for
+the latched ones a latecomer needs (events, plans, curves, terrain), best effort for the
+streams (a display's QoS: no acknowledgements for the team's writers to wait on): the
+latest sample only for poses, targets and ``/clock``, which it samples, a deep queue for the
+reports (the modes), sightings and aims.
 Every :data:`POLL_PERIOD_S` of wall time it takes what has arrived
 (:class:`~wisar_msgs_py.node_common.PolledGroup`, one executor turn for all of it) and hands
 it to :meth:`MapState.ingest`; every :data:`DISCOVER_PERIOD_S` it looks for vehicles it does
@@ -24,14 +26,15 @@ from wisar_msgs_py.ros2cli import load_message_class
 from wisar_sim.web.state import map_topics
 
 POLL_PERIOD_S = 0.1
-DISCOVER_PERIOD_S = 1.0
+DISCOVER_PERIOD_S = 2.0
 NODE_NAME = 'wisar_map'
 
 _POSE_TOPIC = re.compile(r'^/((?:uav|ugv)_[1-9][0-9]*)/pose$')
 #: Sampled streams: the latest sample is all the map needs.
 _SAMPLED = T.QosSpec(1, reliable=False)
-#: What must not be missed, deeper than any burst between two polls.
-_DEEP = {T.REPORTS: T.QosSpec(1000, latched=True), T.EVENTS: T.QOS_EVENTS}
+#: Streams whose every sample the map uses, deeper than any burst between two polls.
+_DEEP = {T.REPORTS: T.QosSpec(1000, reliable=False), T.EVENTS: T.QOS_EVENTS}
+_STREAM = T.QosSpec(100, reliable=False)
 
 
 class BridgeNode(Node):
@@ -69,8 +72,10 @@ class BridgeNode(Node):
                 qos = _DEEP[topic]
             elif topic in (T.CLOCK, T.TARGETS) or topic.endswith('/' + T.POSE):
                 qos = _SAMPLED
-            else:
+            elif spec.qos.latched:
                 qos = spec.qos
+            else:
+                qos = _STREAM
             sub = self.create_subscription(
                 load_message_class(spec.type), topic, lambda m: None, qos.profile(),
                 callback_group=self._group,

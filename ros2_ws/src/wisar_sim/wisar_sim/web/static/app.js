@@ -212,19 +212,30 @@ function vehicleIcon(v, p, mode, lost) {
   text(p.x, p.y, label(v), uav ? '#0b5d28' : '#124a75');
 }
 
+let layer = null, layerKey = '';
+function terrainLayer(w, h, d) {
+  const key = [S.view.cx, S.view.cy, S.view.s, w, h, d, S.terrain.url].join();
+  if (key === layerKey) return layer;
+  layer = layer || document.createElement('canvas');
+  layer.width = Math.round(w * d); layer.height = Math.round(h * d);
+  const c = layer.getContext('2d');
+  c.setTransform(d, 0, 0, d, 0, 0);
+  const [x0, x1, y0, y1] = S.terrain.extent;
+  const [X0, Y0] = toScreen(x0, y1), [X1, Y1] = toScreen(x1, y0);
+  c.imageSmoothingEnabled = S.view.s < 0.2;
+  c.drawImage(S.terrainImg, X0, Y0, X1 - X0, Y1 - Y0);
+  layerKey = key;
+  return layer;
+}
+
 function draw(T) {
   const [w, h, d] = size();
   ctx.setTransform(d, 0, 0, d, 0, 0);
   ctx.fillStyle = '#f4f4f0'; ctx.fillRect(0, 0, w, h);
   if (!S.view || !S.userView) fit(T);
   if (!S.view) return;
-  // terrain
-  if (S.terrainImg && S.terrain) {
-    const [x0, x1, y0, y1] = S.terrain.extent;
-    const [X0, Y0] = toScreen(x0, y1), [X1, Y1] = toScreen(x1, y0);
-    ctx.imageSmoothingEnabled = S.view.s < 0.2;
-    ctx.drawImage(S.terrainImg, X0, Y0, X1 - X0, Y1 - Y0);
-  }
+  // terrain: scaled into a layer of its own only when the view changes
+  if (S.terrainImg && S.terrain) ctx.drawImage(terrainLayer(w, h, d), 0, 0, w, h);
   // iso-probability curves (how many are drawn, and whether the terrain is, are kept on
   // the canvas element for scripts and tests: data-curves, data-terrain)
   const c = latest(S.curves, T);
