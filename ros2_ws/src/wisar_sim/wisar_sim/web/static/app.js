@@ -376,7 +376,7 @@ $('live').addEventListener('click', () => { S.follow = true; S.playing = false; 
 $('play').addEventListener('click', () => {
   const r = tRange(); if (!r) return;
   if (S.playing) { S.playing = false; $('play').innerHTML = '&#9654;'; return; }
-  if (S.follow || S.T == null || S.T >= r[1]) S.T = S.mode === 'live' && !S.follow ? S.T : r[0];
+  if (S.follow || S.T == null || S.T >= r[1]) S.T = r[0];  // from the start
   S.follow = false; S.playing = true; S.lastFrame = null; $('play').innerHTML = '&#10074;&#10074;';
 });
 $('fit').addEventListener('click', () => { S.userView = false; S.dirty = true; });
