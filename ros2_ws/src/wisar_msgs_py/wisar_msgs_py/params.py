@@ -185,8 +185,9 @@ def check_value(p: ParamSpec, v):
 
 def settings_to_params(settings: NodeSettings) -> dict:
     """The ``ros__parameters`` mapping of one node.  ``use_sim_time`` is on for every node
-    but the world, which publishes ``/clock`` and has no use for its own echo."""
-    out: dict[str, Any] = {'use_sim_time': settings.role != 'world'}
+    but the world, which publishes ``/clock`` and has no use for its own echo, and the
+    recorder, which reads ``/clock`` itself (its log times) and needs no clock callbacks."""
+    out: dict[str, Any] = {'use_sim_time': settings.role not in ('world', 'recorder')}
     for p in specs_for(settings.role):
         v = getattr(settings, p.name)
         out[p.name] = float(v) if p.type is float else v
