@@ -54,8 +54,9 @@ WARN_EVERY_S = 5.0
 #: The heartbeat stops when the node's executor has not run its timer for this long (s),
 #: outside a busy section.
 STALL_S = 1.0
-#: At the end, how long (s, in all) a node waits for its reliable readers to acknowledge
-#: what it published last (the world exits right after its last step).
+#: At the end, how long (s, in all) a node that ends by itself waits for its reliable
+#: readers to acknowledge what it published last (the world exits right after its last
+#: step).  A node stopped by a signal does not wait: its readers may be gone.
 ACK_WAIT_S = 1.0
 
 
@@ -150,7 +151,8 @@ class TeamNode(Node):
         self._hb_stop.set()
         if self._hb_thread.is_alive() and self._hb_thread is not threading.current_thread():
             self._hb_thread.join(timeout=2.0)
-        self.wait_for_acks(ACK_WAIT_S)
+        if self.context.ok():  # ending by itself, not stopped by a signal
+            self.wait_for_acks(ACK_WAIT_S)
         print(f'[{self.hb_name}] published: {json.dumps(self.published, sort_keys=True)}',
               file=sys.stderr, flush=True)
         return super().destroy_node()
