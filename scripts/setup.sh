@@ -40,7 +40,7 @@ pip=("$WISAR_VENV/bin/python" -m pip --disable-pip-version-check -q)
 for pkg in wisar_msgs_py wisar_coordinator wisar_agents wisar_sim; do
   "${pip[@]}" install --no-build-isolation --no-deps -e "$root/ros2_ws/src/$pkg"
 done
-"$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, mcap, mcap_ros2, aiohttp, rosbags, playwright, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
+"$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, rasterio, pyproj, mcap, mcap_ros2, aiohttp, rosbags, playwright, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
 
 # The browser tests drive the system's Chromium (Debian's chromium package) through Playwright;
 # Playwright's own browser downloads are never used.

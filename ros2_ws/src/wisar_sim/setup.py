@@ -26,6 +26,7 @@ setup(
             'wisar_team = wisar_sim.team:main',
             'recorder_node = wisar_sim.recorder_node:main',
             'wisar_watch = wisar_sim.web.server:main',
+            'wisar_export = wisar_sim.export:main',
         ],
     },
 )

@@ -32,6 +32,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import String
 
 from wisar_coordinator.node import load_context
@@ -83,6 +84,12 @@ class VehicleNode(TeamNode):
         self.sight_pub = self.pub(Odometry, T.SIGHTINGS, T.QOS_STEP)
         self.pose_pub = self.pub(PoseStamped, T.POSE, T.QOS_POSE)
         self.path_pub = self.pub(Path, T.PATH, T.QOS_PATH)
+        self.fixer = None  # geo-referenced scenarios: the vehicle on the earth, beside its pose
+        if ctx.scenario.geo is not None:
+            self.fixer = C.GeoFixer(ctx.scenario.geo, T.vehicle_frame(self.name),
+                                    terrain=ctx.terrain, altitude_m=self.spec.altitude_m,
+                                    home_xy=self.spec.start)
+            self.fix_pub = self.pub(NavSatFix, T.FIX, T.QOS_FIX)
         self.subs = [
             self.sub(String, T.OBSERVATIONS, self._on_observation, T.QOS_STEP),
             self.sub(Odometry, T.DETECTIONS, self._on_detection, T.QOS_STEP),
@@ -105,9 +112,10 @@ class VehicleNode(TeamNode):
     def _on_world_heartbeat(self, name, info):
         if not self.world_watch.beat(name):  # it was silent: it is back
             self.world_watch.revive(name)
-            if self._state_before_silence is not None:
-                self.state, self._state_before_silence = self._state_before_silence, None
+            if self.state == 'world_silent':
+                self.state = self._state_before_silence or 'running'
                 self.get_logger().info(f'{self.name}: world beating again')
+            self._state_before_silence = None
 
     def _links_ready(self) -> bool:
         return (all(s.get_publisher_count() >= 1 for s in self.subs)
@@ -277,6 +285,8 @@ class VehicleNode(TeamNode):
         self.report_pub.publish(enc.to_string())
         hd = C.heading(rep.position, rep.next_position)
         self.pose_pub.publish(C.pose_stamped(rep.position, rep.t, heading_rad=hd))
+        if self.fixer is not None:
+            self.fix_pub.publish(self.fixer.fix(rep.position, rep.t))
         plan = self.behaviour.plan
         if plan is not None and (plan is not self._path_plan
                                  or rep.t - self._path_t >= PATH_REFRESH_S):
@@ -291,6 +301,7 @@ class VehicleNode(TeamNode):
         self.ready = True
         if self.state != 'failsafe':
             self.state = 'done' if self.behaviour.mode == 'idle' else 'running'
+        self._state_before_silence = None  # it stepped: the world is back
         for kk in [kk for kk in self.batches if kk < self.k - 1]:
             del self.batches[kk]
         now_ns = C.stamp_ns(rep.t)  # attachments of earlier steps can no longer be used

@@ -17,6 +17,11 @@ from dataclasses import dataclass
 #: Fixed frame of every position (ENU metres, LKP at the origin by default).
 FRAME_MAP = 'map'
 
+
+def vehicle_frame(name: str) -> str:
+    """A vehicle's body frame (the frame of its NavSatFix): ``uav_1/base_link``."""
+    return f'{name}/base_link'
+
 # ------------------------------------------------------------------------------- nodes
 WORLD_NODE = 'world'
 COORDINATOR_NODE = 'coordinator'
@@ -31,6 +36,9 @@ CLOCK = '/clock'
 OBSTACLES = '/world/obstacles'
 TREE_COVER = '/world/tree_cover'
 ELEVATION = '/world/elevation'
+#: The ``map`` frame's origin (the LKP) on the earth, when the scenario is geo-referenced
+#: (sensor_msgs/NavSatFix, latched).
+ORIGIN = '/world/origin'
 #: The elevation in metres (sensor_msgs/Image, 32FC1, the cells of the grids above; latched).
 ELEVATION_M = '/world/elevation_m'
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
@@ -54,8 +62,11 @@ DETECTIONS = 'detections'  # world -> vehicle: what the sensor saw (nav_msgs/Odo
 SIGHTINGS = 'sightings'  # vehicle -> coordinator: targets in its report (nav_msgs/Odometry)
 PLAN = 'plan'  # coordinator -> vehicle: a commanded plan (nav_msgs/Path)
 TARGET = 'target'  # coordinator -> vehicle: a commanded target estimate (nav_msgs/Odometry)
+#: The vehicle on the earth beside its pose, when the scenario is geo-referenced
+#: (sensor_msgs/NavSatFix, for map displays such as Foxglove's Map panel).
+FIX = 'fix'
 
-VEHICLE_TOPICS = (POSE, PATH, HEARTBEAT, DETECTIONS, SIGHTINGS, PLAN, TARGET)
+VEHICLE_TOPICS = (POSE, PATH, HEARTBEAT, DETECTIONS, SIGHTINGS, PLAN, TARGET, FIX)
 
 _VEHICLE_RE = re.compile(r'^(uav|ugv)_([1-9][0-9]*)$')
 
@@ -123,6 +134,10 @@ QOS_REPORTS_PUB = QosSpec(1, latched=True)
 QOS_REPORTS_SUB = QosSpec(100, latched=True)
 #: Pose streams and displays (RELIABLE, depth 10).
 QOS_POSE = QosSpec(10)
+#: Geo fixes of the vehicles: a pose stream.
+QOS_FIX = QOS_POSE
+#: The map frame's origin: latched, like the maps.
+QOS_ORIGIN = QOS_LATCHED
 #: The remaining plan of a vehicle: latched, so a display that starts late shows it.
 QOS_PATH = QosSpec(1, latched=True)
 #: Events: reliable and latched with a long history, so that a monitor or the supervisor
@@ -158,10 +173,11 @@ class TopicSpec:
     publishers: int = 1
 
 
-def team_topics(vehicles) -> tuple[TopicSpec, ...]:
+def team_topics(vehicles, *, geo: bool = False) -> tuple[TopicSpec, ...]:
     """Every topic the nodes of a team publish (docs/ros.md's table), for the team's
-    ``vehicles`` (names, UAVs first): what a recorder subscribes to.  The recorder's own
-    heartbeat is not among them."""
+    ``vehicles`` (names, UAVs first) and, with ``geo`` (a geo-referenced scenario), the
+    geographic ones: what a recorder subscribes to.  The recorder's own heartbeat is not
+    among them."""
     odom, path, string = 'nav_msgs/msg/Odometry', 'nav_msgs/msg/Path', 'std_msgs/msg/String'
     grid, status = 'nav_msgs/msg/OccupancyGrid', 'diagnostic_msgs/msg/DiagnosticStatus'
     names = list(vehicles)
@@ -185,6 +201,10 @@ def team_topics(vehicles) -> tuple[TopicSpec, ...]:
                    (SIGHTINGS, odom, QOS_STEP),
                    (PLAN, path, QOS_STEP),
                    (TARGET, odom, QOS_STEP))
+    if geo:
+        fix = 'sensor_msgs/msg/NavSatFix'
+        out.append(TopicSpec(ORIGIN, fix, QOS_ORIGIN))
+        per_vehicle += ((FIX, fix, QOS_FIX),)
     for n in names:
         out += [TopicSpec(vehicle_topic(n, t), typ, q) for t, typ, q in per_vehicle]
     return tuple(out)

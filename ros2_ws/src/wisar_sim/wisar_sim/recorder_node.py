@@ -75,12 +75,14 @@ class RecorderNode(TeamNode):
         super().__init__('recorder', **node_kwargs)
         s = self.settings
         sc = s.load_scenario()
-        text, _, _ = scenario_text(s.scenario)
+        text, _, base = scenario_text(s.scenario)
         self.t0_ns = stamp_ns(sc.start_s)
-        self.specs = T.team_topics([v.name for v in sc.team.vehicles])
+        self.specs = T.team_topics([v.name for v in sc.team.vehicles],
+                                   geo=sc.geo is not None)
         self.bag = BagWriter(s.bag_dir, custom_data={
             'wisar.scenario': s.scenario, 'wisar.scenario_name': sc.name,
-            'wisar.mission_seed': str(s.mission_seed(sc)), 'wisar.scenario_yaml': text})
+            'wisar.mission_seed': str(s.mission_seed(sc)), 'wisar.scenario_yaml': text,
+            'wisar.scenario_dir': str(base or '')})
         group = PolledGroup()
         self.subs = []
         for spec in self.specs:

@@ -224,6 +224,12 @@ def load(scenario_arg: str, method: str | None = None):
         raise UsageError(str(exc).splitlines()[0]) from None
     except OSError as exc:
         raise UsageError(f'--scenario: cannot read {scenario_arg}: {exc.strerror}') from None
+    from wisar_msgs_py.geo import check_layers
+    from wisar_msgs_py.terrain import TerrainError
+    try:
+        check_layers(sc)
+    except TerrainError as exc:
+        raise UsageError(f'{sc.source}: {exc}') from None
     if method is not None and method not in available_methods():
         raise UsageError(f'--method: unknown method {method!r} '
                          f'(known: {", ".join(available_methods())})')
@@ -324,8 +330,7 @@ def scenario_of_bag(bag):
     except (KeyError, ValueError):
         raise UsageError(f'--bag: {bag.directory} was not recorded by run_team.sh --record '
                          f'(no scenario in its metadata)') from None
-    src = Path(cd.get('wisar.scenario', ''))
-    base = src.parent if src.suffix in ('.yaml', '.yml') else None
+    base = Path(cd['wisar.scenario_dir']) if cd.get('wisar.scenario_dir') else None
     try:
         sc = parse_scenario_text(text, f'{bag.directory}: scenario', base)
     except ScenarioError as exc:
