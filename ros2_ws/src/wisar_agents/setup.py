@@ -22,6 +22,7 @@ setup(
         'console_scripts': [
             'uav_node = wisar_agents.uav_node:main',
             'ugv_node = wisar_agents.ugv_node:main',
+            'vehicle_container = wisar_agents.container:main',
         ],
     },
 )

@@ -363,25 +363,45 @@ def run_node(make_node, label: str, args=None, *, until_finished: bool = False) 
     stderr (prefixed by ``label``) and status 2; any other exception with its traceback (the
     innermost frames) and then one line ``<label>: failed: <Type>: <message> (raised at
     <file>:<line> in <function>...)`` (:func:`failure_summary`), and status 1."""
+    return run_nodes([make_node], label, args, until_finished=until_finished)
+
+
+def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) -> int:
+    """:func:`run_node` for several nodes in one process (a component container): each of
+    ``makers`` (callables without arguments, called in order) builds one node; all spin on
+    one ``SingleThreadedExecutor`` and are destroyed at the end, the ones already built too
+    when a later one fails.  ``until_finished``: until every node's ``finished`` is done."""
+    from rclpy.executors import SingleThreadedExecutor
     rclpy.init(args=args)
-    node = None
+    nodes: list = []
+    executor = None
     try:
-        node = make_node()
+        for make in makers:
+            nodes.append(make())
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
         if until_finished:
-            rclpy.spin_until_future_complete(node, node.finished)
+            while not all(n.finished.done() for n in nodes):
+                executor.spin_once(timeout_sec=0.5)
         else:
-            rclpy.spin(node)
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ScenarioError, ValueError) as exc:
-        if node is not None:  # raised while running, not a bad parameter or scenario
+        if executor is not None:  # raised while running, not a bad parameter or scenario
             return _report_failure(label, exc)
         print(f'{label}: {exc}', file=sys.stderr)
         return 2
     except Exception as exc:  # noqa: BLE001 - the node's last word, then exit 1
         return _report_failure(label, exc)
     finally:
-        if node is not None:
+        for node in reversed(nodes):
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     return 0
+

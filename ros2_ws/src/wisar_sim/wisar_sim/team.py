@@ -62,6 +62,7 @@ EXECUTABLES = {
     'coordinator': ('coordinator_node', 'wisar_coordinator.node'),
     'uav': ('uav_node', 'wisar_agents.uav_node'),
     'ugv': ('ugv_node', 'wisar_agents.ugv_node'),
+    'vehicles': ('vehicle_container', 'wisar_agents.container'),
     'recorder': ('recorder_node', 'wisar_sim.recorder_node'),
     'web': ('wisar_watch', 'wisar_sim.web.server'),
 }
@@ -101,6 +102,10 @@ def parse_args(argv):
     p.add_argument('--step-timeout-s', type=float, default=None, metavar='T',
                    help='a vehicle that still beats but whose report is this late (s of wall '
                         'time) is stuck and declared lost (default: 20)')
+    p.add_argument('--vehicles-per-process', type=int, default=None, metavar='K',
+                   help='run K vehicle nodes in each process, on one executor (default: '
+                        'one per process up to 16 vehicles, else enough for about 12 '
+                        'vehicle processes)')
     p.add_argument('--quiet', action='store_true', help='print only the summary')
     p.add_argument('--record', type=Path, default=None, metavar='DIR',
                    help='record every topic of the team into the rosbag2 bag DIR (MCAP '
@@ -125,6 +130,9 @@ def parse_args(argv):
         raise UsageError(f'--max-wall-s: must not be negative, got {a.max_wall_s!r}')
     if not (math.isfinite(a.startup_timeout_s) and a.startup_timeout_s >= 1):
         raise UsageError(f'--startup-timeout-s: must be at least 1, got {a.startup_timeout_s!r}')
+    if a.vehicles_per_process is not None and not 1 <= a.vehicles_per_process <= 1000:
+        raise UsageError(f'--vehicles-per-process: must be between 1 and 1000, '
+                         f'got {a.vehicles_per_process}')
     if a.step_timeout_s is not None and not (math.isfinite(a.step_timeout_s)
                                              and 0.5 <= a.step_timeout_s <= 3600):
         raise UsageError(f'--step-timeout-s: must be between 0.5 and 3600, '
@@ -205,6 +213,26 @@ class Child:
         except OSError:
             return ''
         return '\n'.join(lines[-n:])
+
+
+#: Up to this many vehicles, each runs in a process of its own by default.
+ONE_PER_PROCESS_UP_TO = 16
+#: Above it, the vehicles are shared among about this many processes by default.
+VEHICLE_PROCESSES = 12
+
+
+def vehicle_groups(names, per_process: int | None = None) -> list[list[str]]:
+    """The vehicles of each vehicle process, in team order: ``per_process`` each (the last
+    group may be smaller), or by default one each for a team of up to
+    :data:`ONE_PER_PROCESS_UP_TO` and otherwise about :data:`VEHICLE_PROCESSES` groups of
+    equal size (each process costs ~230 MB and its share of the 2 cores: start-up, discovery
+    and its executor's turns)."""
+    names = list(names)
+    if per_process is None:
+        per_process = (1 if len(names) <= ONE_PER_PROCESS_UP_TO
+                       else math.ceil(len(names) / VEHICLE_PROCESSES))
+    k = max(1, int(per_process))
+    return [names[i:i + k] for i in range(0, len(names), k)]
 
 
 def _executable_label(name: str) -> str | None:
@@ -292,6 +320,7 @@ class Supervisor:
         self.quiet = args.quiet
         self.failed_start: Child | None = None
         self.failure: dict | None = None
+        self.node_pid: dict = {}  # node name -> the pid of its process
         self.stopped_with: dict = {}  # node -> the last signal its stop needed
         self.bad_events = 0  # malformed messages on /search/events, dropped
 
@@ -335,17 +364,36 @@ class Supervisor:
         env = dict(os.environ)
         env.setdefault('PYTHONUNBUFFERED', '1')
         env.pop('ROS_LOCALHOST_ONLY', None)
+        groups = vehicle_groups([v.name for v in self.ctx.vehicles],
+                                self.args.vehicles_per_process)
+        grouped = {n: g for g in groups if len(g) > 1 for n in g}
         for name, (st, path) in params.items():
+            if name in grouped:
+                g = grouped[name]
+                if name != g[0]:
+                    continue  # started with the first of its group
+                cname = f'vehicles_{groups.index(g) + 1}'
+                argv = _executable('vehicles', cname) + ['--vehicles', ','.join(g),
+                                                         '--ros-args']
+                for n in g:
+                    argv += ['--params-file', str(params[n][1])]
+                self.children.append(Child(cname, argv, self.run_dir / f'{cname}.log', env))
+                self.node_pid.update({n: self.children[-1].pid for n in g})
+                self.log(f'{cname}: {", ".join(g)}')
+                continue
             argv = _executable(st.role, name) + ['--ros-args', '--params-file', str(path)]
             if st.role in ('uav', 'ugv'):
                 argv += ['-r', f'__ns:={st.namespace}']
             self.children.append(Child(name, argv, self.run_dir / f'{name}.log', env))
+            self.node_pid[name] = self.children[-1].pid
         if self.args.web is not None:
             argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
                                          '--scenario', params['world'][0].scenario]
             self.children.append(Child('web', argv, self.run_dir / 'web.log', env))
-        (self.run_dir / 'pids.json').write_text(json.dumps(
-            {c.name: c.pid for c in self.children}, indent=1))
+        # every node by its name (vehicles of a container: the container's pid), and the
+        # processes by theirs
+        self.node_pid.update({c.name: c.pid for c in self.children})
+        (self.run_dir / 'pids.json').write_text(json.dumps(self.node_pid, indent=1))
 
     # ------------------------------------------------------------------ watch
     def _observer(self, context):
@@ -384,7 +432,9 @@ class Supervisor:
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.start()
-            self.log(f'started {len(self.children)} nodes (logs in {self.run_dir})')
+            nodes = sum(1 for n in self.node_pid if not n.startswith('vehicles_'))
+            self.log(f'started {nodes} nodes in {len(self.children)} processes '
+                     f'(logs in {self.run_dir})')
             status = self._watch()
         finally:
             # the team first, then those who watch it (the recorder takes what is left)
@@ -525,6 +575,7 @@ class Supervisor:
             'reason': self.end_event.get('reason') if self.end_event else None,
             'failure': self.failure,
             'vehicles': len(self.ctx.vehicles),
+            'processes': len(self.children),
             'lost': lost,
             'cpu_s': {c.name: (round(c.cpu_s, 3) if c.cpu_s is not None else None)
                       for c in self.children},

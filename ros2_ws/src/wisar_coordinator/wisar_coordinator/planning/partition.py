@@ -25,7 +25,8 @@ Method (the paper does not give one):
    samples.  Beyond ``max_combinations`` a coordinate descent over the breakpoints replaces
    the enumeration.
 4. The best partition is refined on a local lattice of ``refine_pct`` steps around each
-   breakpoint (steps 1-3 again for the new ranges).
+   breakpoint (steps 1-3 again for the new ranges); beyond ``max_combinations`` lattice
+   points (many UAVs), one breakpoint at a time.
 5. Sample scores are noisy and the optimum is flat (with sparse coverage the detection
    probability is nearly linear in the effort, wherever it goes).  Among the candidates whose
    score is within ``tie_se`` paired standard errors of the best (the standard error of the
@@ -334,11 +335,21 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
             cand.append(sorted({round(bps[m] + k * o.refine_pct, 6)
                                 for k in range(-o.refine_steps, o.refine_steps + 1)
                                 if lo_lim < bps[m] + k * o.refine_pct < hi_lim}))
-        lattice = [(0.0,) + c + (100.0,) for c in itertools.product(*cand)
-                   if all(x < y for x, y in zip(c[:-1], c[1:]))]
-        if len(lattice) <= o.max_combinations:
+        if math.prod(len(c) for c in cand) <= o.max_combinations:
+            lattice = [(0.0,) + c + (100.0,) for c in itertools.product(*cand)
+                       if all(x < y for x, y in zip(c[:-1], c[1:]))]
             evaluated += evaluate(lattice, [seq])
-            best = max(evaluated, key=lambda r: r[0])
+        else:
+            # Too many lattice points to enumerate (many UAVs: 9 steps on each of M - 1
+            # breakpoints): refine one breakpoint at a time on its lattice instead.
+            cur = list(bps)
+            for m in range(1, M):
+                opts = [tuple(cur[:m] + [x] + cur[m + 1:]) for x in cand[m - 1]
+                        if cur[m - 1] < x < cur[m + 1]]
+                res = evaluate(opts, [seq])
+                evaluated += res
+                cur[m] = max(res, key=lambda r: r[0])[1][m]
+        best = max(evaluated, key=lambda r: r[0])
     # Statistical ties with the best, broken by the most equal effort across the UAVs.
     def union(bps, seq):
         u = base.copy()
