@@ -449,12 +449,28 @@ def test_watchdog_excuses_peers_for_its_own_stall():
     w.beat('uav_1')
     w.beat('uav_2')
     now[0] = 6.0  # the watcher was busy for 6 s: the peers' beats are still queued
-    w.excuse()
+    w.excuse(6.0)
     assert w.expired() == []
     now[0] = 7.0
     w.beat('uav_1')
     now[0] = 7.6
     assert w.expired() == ['uav_2']
+    # a peer already silent before the watcher's stall keeps that silence: 1.2 s of it
+    # before a 3 s stall, lost 0.3 s after the stall (not 1.5 s after)
+    w = Watchdog(['a', 'b'], 1.5, clock=lambda: now[0])
+    now[0] = 0.0
+    w.arm()
+    w.beat('a')
+    w.beat('b')
+    now[0] = 1.0
+    w.beat('b')
+    now[0] = 1.2 + 3.0  # 'a' silent since 0, the watcher stalled from 1.2 to 4.2
+    w.excuse(3.0)
+    assert w.expired() == []
+    now[0] = 4.2 + 0.31
+    assert w.expired() == ['a']
+    now[0] = 4.2 + 1.31  # 'b' had been silent 0.2 s before the stall
+    assert w.expired() == ['b']
 
 
 def test_hold_then_continue_holds_then_flies_the_rest_late():

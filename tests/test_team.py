@@ -184,3 +184,40 @@ def test_dispatched_ugv_that_dies_is_replaced_by_the_next_one(procs, tmp_path, r
     child.signal_group(signal.SIGINT)
     assert child.wait_exit(10) == 130, child.describe()
     teamproc.assert_nothing_left(run_dir, pids)
+
+
+# ------------------------------------------------------------------------------- containers
+def test_vehicles_share_processes_and_a_killed_one_loses_exactly_its_vehicles(
+        procs, tmp_path, ros_node, ros_executor):
+    obs = Observer(ros_node, ros_executor)
+    for n in ('ugv_2', 'ugv_5', 'ugv_6'):
+        obs.watch_heartbeat(n)
+    run_dir = tmp_path / 'run'
+    child = teamproc.run_team(procs, run_dir, '--seed', '1', '--vehicles-per-process', '4')
+    obs.until(lambda: len(obs.clock) > 10 or not child.running(), START_S, 'the search')
+    assert child.running(), child.describe()
+    pids = teamproc.pids(run_dir)
+    # 13 vehicles, four a process: uav_1-3 + ugv_1, ugv_2-5, ugv_6-9, ugv_10
+    assert pids['ugv_2'] == pids['ugv_5'] == pids['vehicles_2'] != pids['ugv_6']
+    assert len({pids[v] for v in pids if v.startswith(('uav', 'ugv'))}) == 4
+    # each vehicle is still a node of its own, with its own heartbeat
+    obs.until(lambda: {'ugv_2', 'ugv_5', 'ugv_6'} <= set(obs.states), 30, 'their heartbeats')
+    listing = procs.spawn([rosproc.ROS2, 'node', 'list'], name='node_list')
+    assert listing.wait_exit(60) == 0, listing.describe()
+    nodes = set(listing.stdout().split())
+    assert {'/ugv_2/ugv_node', '/ugv_5/ugv_node', '/uav_1/uav_node'} <= nodes, nodes
+    os.kill(pids['vehicles_2'], signal.SIGKILL)
+    gone = {'ugv_2', 'ugv_3', 'ugv_4', 'ugv_5'}
+    obs.until(lambda: {e['vehicle'] for e in obs.events if e['type'] == 'agent_lost'} >= gone,
+              30, 'the four vehicles of that process to be declared lost')
+    replans = obs.until(lambda: [e for e in obs.events if e['type'] == 'replan'
+                                 and e['reason'] == 'agent_lost'], 120, 'the re-plan')
+    t_lost = max(e['t'] for e in obs.events if e['type'] == 'agent_lost')
+    obs.until(lambda: obs.clock and obs.clock[-1] > t_lost + 20 or not child.running(), 120,
+              'the team to go on')
+    assert {e['vehicle'] for e in obs.events if e['type'] == 'agent_lost'} == gone
+    assert not gone & set(replans[-1]['vehicles'])
+    assert {'uav_1', 'ugv_6', 'ugv_10'} <= set(replans[-1]['vehicles'])
+    child.signal_group(signal.SIGINT)
+    assert child.wait_exit(15) == 130, child.describe()
+    teamproc.assert_nothing_left(run_dir, pids)

@@ -352,18 +352,27 @@ class Coordinator:
         """A vehicle stopped answering: drop it, hand its interception on, re-plan the rest.
         ``reason``: ``heartbeat`` (silent) or ``stalled`` (beating, but its step does not
         come)."""
+        return self.vehicles_lost([name], k, t, reason)
+
+    def vehicles_lost(self, names, k: int, t: float, reason: str = 'heartbeat'
+                      ) -> tuple[list[Command], list[Event]]:
+        """:meth:`vehicle_lost` for several vehicles lost together (a process holding several
+        dies): one ``agent_lost`` each, then one re-plan of the rest."""
         cmds: list[Command] = []
         ev: list[Event] = []
-        if self.done or not self.alive.get(name, False):
+        names = [n for n in names if self.alive.get(n, False)]
+        if self.done or not names:
             return cmds, ev
-        self.alive[name] = False
-        ev.append(Event('agent_lost', t, {'vehicle': name, 'reason': reason}))
-        if name in self.tracks:
-            self._abort(self.tracks[name], 'uav_lost', k, t, cmds, ev)
-        if name in self.busy:
-            tr = self.tracks.get(self.busy.pop(name))
-            if tr is not None:
-                tr.ugv = None
+        for name in names:
+            self.alive[name] = False
+            ev.append(Event('agent_lost', t, {'vehicle': name, 'reason': reason}))
+        for name in names:
+            if name in self.tracks:
+                self._abort(self.tracks[name], 'uav_lost', k, t, cmds, ev)
+            if name in self.busy:
+                tr = self.tracks.get(self.busy.pop(name))
+                if tr is not None:
+                    tr.ugv = None
         self._replan_free(k, t, cmds, ev, reason='agent_lost')
         return cmds, ev
 

@@ -108,9 +108,6 @@ class CoordinatorNode(TeamNode):
         s = self.settings
         self.ctx = ctx if ctx is not None else load_context(s, self.get_logger())
         ctx = self.ctx
-        t0 = time.monotonic()
-        self.coord = Coordinator(ctx, method=ctx.method)
-        self.plan_s = time.monotonic() - t0
         self.names = [v.name for v in ctx.vehicles]
         self._order = {n: i for i, n in enumerate(self.names)}
         self._known = set(self.names)
@@ -155,6 +152,12 @@ class CoordinatorNode(TeamNode):
         if s.recorder:
             self.subscribe_heartbeat(s.recorder, self._on_recorder_heartbeat)
             self._awaited.add(s.recorder)
+        # The team plan last, every endpoint made: discovery and the peers' ready handshake
+        # go on (in the middleware's threads) while it is computed, and the heartbeat says
+        # busy meanwhile.
+        t0 = time.monotonic()
+        self.coord = Coordinator(ctx, method=ctx.method)
+        self.plan_s = time.monotonic() - t0
         self._t_created = time.monotonic()
         self.get_logger().info(f'coordinator: method {self.coord.method}, '
                                f'{len(self.names)} vehicles, team plan in {self.plan_s:.2f} s')
@@ -210,12 +213,12 @@ class CoordinatorNode(TeamNode):
         if not self.started:
             links = self._links_ready()
             self.ready = links
-            late = time.monotonic() - self._t_created > self.settings.startup_timeout_s
+            late = (time.monotonic() - self._t_created > self.settings.startup_timeout_s
+                    and not self.working(self._awaited - self.ready_peers))
             if (links and self.ready_peers >= self._awaited) or late:
                 self._start()
             return
-        for name in self.watch.expired():
-            self._lose(name)
+        self._lose(self.watch.expired())
         if self.world_watch.expired() and not self.coord.done:
             self.state = 'world_silent'
             self.get_logger().warning(
@@ -235,10 +238,11 @@ class CoordinatorNode(TeamNode):
         if time.monotonic() - began <= self.settings.step_timeout_s:
             return
         got = self.reports.get(self.k, {})
-        for n in self.names:
-            if self.coord.alive[n] and n not in got and self.watch.alive(n):
-                self.watch.mark_lost(n)
-                self._lose(n, reason='stalled')
+        stuck = [n for n in self.names
+                 if self.coord.alive[n] and n not in got and self.watch.alive(n)]
+        for n in stuck:
+            self.watch.mark_lost(n)
+        self._lose(stuck, reason='stalled')
 
     def _start(self):
         self.started = True
@@ -250,24 +254,29 @@ class CoordinatorNode(TeamNode):
         self._publish_batch(-1, self.ctx.t_start_s, self.ctx.time_of(0),
                             self.coord.initial_commands())
 
-    def _lose(self, name, reason='heartbeat'):
-        if name in self.lost_names or not self.coord.alive.get(name, False):
+    def _lose(self, names, reason='heartbeat'):
+        """Declare ``names`` lost together (one re-plan of the rest)."""
+        names = [n for n in names if n not in self.lost_names and self.coord.alive.get(n, False)]
+        if not names:
             return
-        self.get_logger().warning(
-            f'{name} lost: ' + (f'heartbeat silent for more than '
-                                f'{self.settings.heartbeat_timeout_s:g} s' if reason == 'heartbeat'
-                                else f'beating, but its report of step {self.k} is more than '
-                                     f'{self.settings.step_timeout_s:g} s late (stalled)'))
-        # The loss is announced at once: re-planning the rest of the team takes seconds.
+        for name in names:
+            self.get_logger().warning(
+                f'{name} lost: ' + (f'heartbeat silent for more than '
+                                    f'{self.settings.heartbeat_timeout_s:g} s'
+                                    if reason == 'heartbeat' else
+                                    f'beating, but its report of step {self.k} is more than '
+                                    f'{self.settings.step_timeout_s:g} s late (stalled)'))
+        # The losses are announced at once: re-planning the rest of the team takes seconds.
         t = self.ctx.time_of(self.k)
-        early = Event('agent_lost', t, {'vehicle': name, 'reason': reason})
-        self.events_pub.publish(C.event_to_string(early))
+        early = [Event('agent_lost', t, {'vehicle': n, 'reason': reason}) for n in names]
+        for e in early:
+            self.events_pub.publish(C.event_to_string(e))
         with self.busy():  # re-plans the rest of the team
-            cmds, ev = self.coord.vehicle_lost(name, self.k, t, reason)
-        self.lost_names.append(name)
+            cmds, ev = self.coord.vehicles_lost(names, self.k, t, reason)
+        self.lost_names.extend(names)
         self.pending_cmds.extend(cmds)
         for e in ev:
-            if e.type == 'agent_lost' and e.fields.get('vehicle') == name:
+            if e.type == 'agent_lost' and e.fields.get('vehicle') in names:
                 self.events.append(e)  # already published (the same event)
             else:
                 self._emit([e])

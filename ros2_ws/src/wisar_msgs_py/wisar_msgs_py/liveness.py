@@ -80,15 +80,19 @@ class Watchdog:
                 out.append(name)
         return out
 
-    def excuse(self, now: float | None = None) -> None:
-        """Restart every living peer's count from ``now``: the watcher itself was not
-        listening (its executor was busy or stopped), so their silence proves nothing."""
+    def excuse(self, gap_s: float | None = None, now: float | None = None) -> None:
+        """The watcher itself was not listening for the last ``gap_s`` seconds (its executor
+        was busy or stopped): that time does not count against any living peer, whose
+        heartbeats may still be queued.  A peer already silent before the gap keeps the
+        silence it had then (so a peer that died just before a long re-plan is still found
+        soon after it); without ``gap_s`` every count restarts from ``now``."""
         now = self.clock() if now is None else now
         for name, last in self._last.items():
             if name not in self.lost and last is not None:
-                self._last[name] = max(last, now)
+                self._last[name] = now if gap_s is None else min(now, last + float(gap_s))
         if self._armed_at is not None:
-            self._armed_at = max(self._armed_at, now)
+            self._armed_at = (max(self._armed_at, now) if gap_s is None
+                              else min(now, self._armed_at + float(gap_s)))
 
     def mark_lost(self, name: str) -> None:
         if name in self._last:

@@ -83,6 +83,7 @@ class TeamNode(Node):
         self._pubs: list[CountingPublisher] = []
         self._hb_pub = self.pub(DiagnosticStatus, heartbeat_topic(self.hb_name), QOS_HEARTBEAT)
         self._watchdogs: list[Watchdog] = []
+        self._peer_beat: dict[str, tuple] = {}  # peer -> (steady time, busy) of its last beat
         self._busy = 1  # construction: released by the first tick (see _tick)
         self._constructing = True
         self._last_tick = time.monotonic()
@@ -112,7 +113,7 @@ class TeamNode(Node):
         not judge the silence: every watchdog of the node (:meth:`watchdog`) excuses its
         peers."""
         for w in self._watchdogs:
-            w.excuse()
+            w.excuse(gap_s)
 
     def watchdog(self, names, timeout_s: float | None = None) -> Watchdog:
         """A heartbeat :class:`~wisar_msgs_py.liveness.Watchdog` of this node (default
@@ -212,8 +213,23 @@ class TeamNode(Node):
             except MessageError as exc:
                 self.warn_throttled('bad_heartbeat', f'dropped a heartbeat: {exc}')
                 return
+            self._peer_beat[name] = (time.monotonic(), info['busy'])
             callback(name, info)
         return self.sub(DiagnosticStatus, heartbeat_topic(name), cb, QOS_HEARTBEAT)
+
+    def working(self, names) -> set[str]:
+        """Those of ``names`` (peers whose heartbeat this node follows) that are alive and
+        busy: beating within ``heartbeat_timeout_s`` and inside a long computation (their
+        construction, a team plan).  A start-up timeout waits for them: they are slow, not
+        gone."""
+        now = time.monotonic()
+        limit = self.settings.heartbeat_timeout_s
+        out = set()
+        for n in names:
+            seen = self._peer_beat.get(n)
+            if seen is not None and seen[1] and now - seen[0] <= limit:
+                out.add(n)
+        return out
 
     def attach(self, store, msg, what: str) -> bool:
         """Keep an attachment message in ``store`` (a checking

@@ -68,7 +68,8 @@ PARAMETERS = (
               minimum=0.05, maximum=60.0),
     ParamSpec('startup_timeout_s', float, 120.0,
               'How long (s of wall time) the world waits for every node to be ready before '
-              'it starts without the missing ones.', roles=('world', 'coordinator'),
+              'it starts without the missing ones (a missing node whose heartbeat says it is '
+              'busy, e.g. planning, is waited for).', roles=('world', 'coordinator'),
               minimum=1.0, maximum=3600.0),
     ParamSpec('step_timeout_s', float, STEP_TIMEOUT_S,
               'A live vehicle whose report of the step under way is this late (s of steady '

@@ -194,18 +194,7 @@ class Child:
 
     def group_alive(self) -> bool:
         """Whether any process of the child's group is still running (not a zombie)."""
-        for entry in os.listdir('/proc'):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f'/proc/{entry}/stat', 'rb') as f:
-                    data = f.read().decode('utf-8', 'replace')
-            except OSError:
-                continue
-            fields = data[data.rindex(')') + 2:].split()
-            if int(fields[2]) == self.pid and fields[0] not in ('Z', 'X'):
-                return True
-        return False
+        return self.pid in live_groups([self.pid])
 
     def tail(self, n: int = 12) -> str:
         try:
@@ -257,14 +246,46 @@ def _executable(role: str, name: str = '') -> list:
     return [found] if found else [sys.executable, '-m', module]
 
 
-def stop_children(children, log=None) -> dict:
+def live_groups(pgids) -> set:
+    """The process groups of ``pgids`` that still have a running (not zombie) process, from
+    one pass over ``/proc``."""
+    want = set(pgids)
+    alive = set()
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat', 'rb') as f:
+                data = f.read().decode('utf-8', 'replace')
+        except OSError:
+            continue
+        fields = data[data.rindex(')') + 2:].split()
+        g = int(fields[2])
+        if g in want and fields[0] not in ('Z', 'X'):
+            alive.add(g)
+    return alive
+
+
+def stop_children(children, log=None, took=None) -> dict:
     """SIGINT every live group, then SIGTERM, then SIGKILL; reap everyone.  Returns the last
-    signal each child needed (by name)."""
+    signal each child needed (by name); ``took`` (a dict), if given, receives the seconds
+    each child took to be gone after the first signal."""
     used = {}
+    t0 = time.monotonic()
     waves = ((signal.SIGINT, SIGINT_GRACE_S), (signal.SIGTERM, SIGTERM_GRACE_S),
              (signal.SIGKILL, STOP_BUDGET_S - SIGINT_GRACE_S - SIGTERM_GRACE_S))
+
+    def gone(cs):
+        alive = live_groups(c.pid for c in cs)
+        out = [c for c in cs if c.reap() and c.pid not in alive]
+        if took is not None:
+            for c in out:
+                took.setdefault(c.name, round(time.monotonic() - t0, 3))
+        return out
+
     for signum, grace in waves:
-        live = [c for c in children if not c.reap() or c.group_alive()]
+        done = {c.name for c in gone(children)}
+        live = [c for c in children if c.name not in done]
         if not live:
             break
         for c in live:
@@ -274,9 +295,9 @@ def stop_children(children, log=None) -> dict:
             used[c.name] = signal.Signals(signum).name
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline:
-            if all(c.reap() and not c.group_alive() for c in live):
+            if len(gone(live)) == len(live):
                 break
-            time.sleep(0.02)
+            time.sleep(0.05)
     for c in children:
         if not c.reap():
             c.signal_group(signal.SIGKILL)
@@ -322,6 +343,7 @@ class Supervisor:
         self.failure: dict | None = None
         self.node_pid: dict = {}  # node name -> the pid of its process
         self.stopped_with: dict = {}  # node -> the last signal its stop needed
+        self.stop_s: dict = {}  # node -> seconds from its first stop signal until it was gone
         self.bad_events = 0  # malformed messages on /search/events, dropped
 
     def log(self, text: str):
@@ -439,9 +461,11 @@ class Supervisor:
         finally:
             # the team first, then those who watch it (the recorder takes what is left)
             self.stopped_with = stop_children(
-                [c for c in self.children if c.name not in EXTRA_CHILDREN], self.log)
+                [c for c in self.children if c.name not in EXTRA_CHILDREN], self.log,
+                took=self.stop_s)
             self.stopped_with.update(stop_children(
-                [c for c in self.children if c.name in EXTRA_CHILDREN], self.log))
+                [c for c in self.children if c.name in EXTRA_CHILDREN], self.log,
+                took=self.stop_s))
             # the mapped terrain and curves (~60 MB) are of no use once the nodes are gone
             shutil.rmtree(self.run_dir / 'context', ignore_errors=True)
             for s, h in old.items():
@@ -581,6 +605,9 @@ class Supervisor:
                       for c in self.children},
             'exit_codes': {c.name: c.returncode for c in self.children},
             'stopped_with': dict(self.stopped_with),
+            'stop_s': dict(self.stop_s),
+            'startup_s': (round(self.clock_first[0] - self.t0, 3) if self.clock_first
+                          else None),
             'run_dir': str(self.run_dir),
             'bag': str(self.args.record) if self.args.record is not None else None,
             'web': (f'http://{self.args.host}:{self.args.web}/' if self.args.web is not None

@@ -174,7 +174,10 @@ class WorldNode(TeamNode):
         if self.settings.recorder:
             everyone.add(self.settings.recorder)
         waited = time.monotonic() - self._t_created
-        late = waited > self.settings.startup_timeout_s
+        # late: the timeout has passed and no missing peer is still working (a coordinator
+        # computing a large team's plan beats, busy: it is slow, not gone)
+        late = (waited > self.settings.startup_timeout_s
+                and not self.working(everyone - self.ready_peers))
         all_ready = self.ready_peers >= everyone and self._own_links_ready()
         if all_ready and self.batch_k >= -1:
             self.state = 'running'
