@@ -62,24 +62,30 @@ def _scenario_key(scenario) -> str:
     return hashlib.sha256(repr(dataclasses.replace(scenario, source='')).encode()).hexdigest()
 
 
-def write_context_cache(ctx, directory) -> pathlib.Path:
+def write_context_cache(ctx, directory, plan=None) -> pathlib.Path:
     """Write the terrain and curves of ``ctx`` where the team's nodes can map them in
     (``context_cache`` parameter): every node of a run then skips building them itself.
     The curves go as plain ``.npy`` (memory-mapped on load), the terrain as its own file
-    format; ``key`` ties them to the scenario."""
+    format; ``key`` ties them to the scenario.  ``plan``: the initial team plan of the
+    scenario's method (pickled), so that the coordinator need not compute it again."""
     d = pathlib.Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     for name in _CURVE_ARRAYS:
         np.save(d / f'curves_{name}.npy', np.asarray(getattr(ctx.curves, name)))
     if ctx.terrain is not None:
         ctx.terrain.save(d / 'terrain.npz')
+    if plan is not None:
+        import pickle
+        with open(d / 'plan.pkl', 'wb') as f:
+            pickle.dump(plan, f, protocol=pickle.HIGHEST_PROTOCOL)
     (d / 'key').write_text(_scenario_key(ctx.scenario))
     return d
 
 
 def load_context(settings, logger=None) -> MissionContext:
-    """The MissionContext of a node: its scenario, with the terrain and curves from the
-    run's ``context_cache`` when it holds this scenario's (else built as usual)."""
+    """The MissionContext of a node: its scenario, with the terrain and curves (and the
+    initial team plan, when the supervisor left it) from the run's ``context_cache`` when it
+    holds this scenario's (else built as usual)."""
     from wisar_coordinator.curves import IsoCurves
     from wisar_msgs_py.terrain import Terrain
     sc = settings.load_scenario()
@@ -93,8 +99,13 @@ def load_context(settings, logger=None) -> MissionContext:
             curves = IsoCurves(arrays['times_s'], arrays['percentiles'],
                                arrays['bearings_rad'], arrays['radius_m'], arrays['lkp'])
             terrain = Terrain.load(d / 'terrain.npz') if (d / 'terrain.npz').exists() else None
-            return MissionContext.from_scenario(sc, curves=curves, terrain=terrain)
-        except (OSError, ValueError) as exc:
+            ctx = MissionContext.from_scenario(sc, curves=curves, terrain=terrain)
+            if (d / 'plan.pkl').exists():
+                import pickle
+                with open(d / 'plan.pkl', 'rb') as f:
+                    ctx._cache[('plan', sc.method)] = pickle.load(f)
+            return ctx
+        except (OSError, ValueError, EOFError, ImportError, AttributeError) as exc:
             if logger is not None:
                 logger.warning(f'context_cache {cache}: not used ({exc})')
     return MissionContext.from_scenario(sc)

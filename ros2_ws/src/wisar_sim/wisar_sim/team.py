@@ -344,6 +344,7 @@ class Supervisor:
         self.node_pid: dict = {}  # node name -> the pid of its process
         self.stopped_with: dict = {}  # node -> the last signal its stop needed
         self.stop_s: dict = {}  # node -> seconds from its first stop signal until it was gone
+        self.plan_s: float | None = None  # the initial team plan: built or loaded (s)
         self.bad_events = 0  # malformed messages on /search/events, dropped
 
     def log(self, text: str):
@@ -362,7 +363,14 @@ class Supervisor:
         if Path(scenario).exists():
             scenario = str(Path(scenario).resolve())
         from wisar_coordinator.node import write_context_cache
-        cache = write_context_cache(self.ctx, self.run_dir / 'context')
+        from wisar_sim.tasks import team_plan
+        # The initial team plan once, from the plan cache when a run or a comparison of the
+        # same scenario (and code) made it before; the coordinator maps it in.
+        t0 = time.monotonic()
+        plan = team_plan(self.ctx, self.scenario.method)
+        self.plan_s = time.monotonic() - t0
+        self.log(f'team plan ({self.scenario.method}) ready in {self.plan_s:.1f} s')
+        cache = write_context_cache(self.ctx, self.run_dir / 'context', plan=plan)
         common = dict(scenario=scenario, seed=seed, context_cache=str(cache))
         if self.args.record is not None:
             common['recorder'] = 'recorder'
@@ -608,6 +616,7 @@ class Supervisor:
             'stop_s': dict(self.stop_s),
             'startup_s': (round(self.clock_first[0] - self.t0, 3) if self.clock_first
                           else None),
+            'plan_s': round(self.plan_s, 3) if self.plan_s is not None else None,
             'run_dir': str(self.run_dir),
             'bag': str(self.args.record) if self.args.record is not None else None,
             'web': (f'http://{self.args.host}:{self.args.web}/' if self.args.web is not None
