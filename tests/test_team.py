@@ -202,10 +202,18 @@ def test_vehicles_share_processes_and_a_killed_one_loses_exactly_its_vehicles(
     assert len({pids[v] for v in pids if v.startswith(('uav', 'ugv'))}) == 4
     # each vehicle is still a node of its own, with its own heartbeat
     obs.until(lambda: {'ugv_2', 'ugv_5', 'ugv_6'} <= set(obs.states), 30, 'their heartbeats')
-    listing = procs.spawn([rosproc.ROS2, 'node', 'list'], name='node_list')
-    assert listing.wait_exit(60) == 0, listing.describe()
-    nodes = set(listing.stdout().split())
-    assert {'/ugv_2/ugv_node', '/ugv_5/ugv_node', '/uav_1/uav_node'} <= nodes, nodes
+    # discovery is eventually consistent: a loaded machine can take several listings to
+    # show every participant, so list until the three nodes are there (or a minute passes)
+    wanted = {'/ugv_2/ugv_node', '/ugv_5/ugv_node', '/uav_1/uav_node'}
+    deadline = time.monotonic() + 60
+    while True:
+        listing = procs.spawn([rosproc.ROS2, 'node', 'list', '--spin-time', '3'],
+                              name='node_list')
+        assert listing.wait_exit(60) == 0, listing.describe()
+        nodes = set(listing.stdout().split())
+        if wanted <= nodes or time.monotonic() > deadline:
+            break
+    assert wanted <= nodes, nodes
     os.kill(pids['vehicles_2'], signal.SIGKILL)
     gone = {'ugv_2', 'ugv_3', 'ugv_4', 'ugv_5'}
     obs.until(lambda: {e['vehicle'] for e in obs.events if e['type'] == 'agent_lost'} >= gone,
