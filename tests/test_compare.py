@@ -49,8 +49,9 @@ def square(x):
     return x * x
 
 
-def negate(x):
-    return -x
+def minus(x, r):
+    """A dependent task: its own record and the result of the task it waits for."""
+    return r - x
 
 
 def failing_run(task: MissionTask) -> dict:
@@ -383,7 +384,8 @@ def test_plan_keys_differ_by_radius_and_variant():
 def test_pool_runs_dependent_tasks_after_theirs_in_order(jobs):
     seen = []
     with compare.LocalPool(jobs, 'spawn') as pool:
-        out = pool.map_after(square, [1, 2, 3], negate, {0: [10, 11], 2: [30]},
+        out = pool.map_after(square, [1, 2, 3], minus, {0: [10, 11], 2: [30]},
                              on_first=lambda t, r: seen.append((t, r)))
-    assert out == [-10, -11, -30]
+    # each dependent got the result of its own first task
+    assert out == [1 - 10, 1 - 11, 9 - 30]
     assert sorted(seen) == [(1, 1), (2, 4), (3, 9)]

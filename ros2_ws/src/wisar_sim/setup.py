@@ -16,12 +16,13 @@ setup(
     zip_safe=True,
     maintainer='WiSAR planner maintainers',
     maintainer_email='maintainers@wisar.invalid',
-    description='Ground-truth world, headless mission engine, comparison and replay tools, and the simulated-world ROS 2 node.',
+    description='Ground-truth world, headless mission engine, comparison, sweep and replay tools, and the simulated-world ROS 2 node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'world_node = wisar_sim.world_node:main',
             'wisar_compare = wisar_sim.compare:main',
+            'wisar_sweep = wisar_sim.sweep:main',
             'wisar_replay = wisar_sim.replay:main',
             'wisar_team = wisar_sim.team:main',
             'wisar_export = wisar_sim.export:main',

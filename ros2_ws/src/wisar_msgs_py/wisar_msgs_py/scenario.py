@@ -20,9 +20,12 @@ frame's origin is then the LKP, every other position may be written ``[x, y]`` o
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import datetime
+import json
 import math
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -720,8 +723,86 @@ def scenario_names() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith('.yaml'))
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a shipped scenario by name, or a YAML file by path."""
+def load_scenario(name_or_path: str | Path, settings=()) -> Scenario:
+    """Load a shipped scenario by name, or a YAML file by path.
+
+    ``settings``: ``(dotted key, value)`` pairs set in the YAML document before it is
+    validated (:func:`set_key`), for example ``(('team.uavs.count', 2),)``; the scenario is
+    then validated as a whole, and its messages name it ``<file> with team.uavs.count=2``.
+    """
+    data, source, base = _read_document(name_or_path)
+    if settings:
+        data = copy.deepcopy(data)
+        for key, value in settings:
+            set_key(data, key, value, source)
+        source = f'{source} with ' + ' '.join(f'{k}={_show(v)}' for k, v in settings)
+    return parse_scenario(data, source, base)
+
+
+#: A dotted scenario key: names separated by dots, each with optional list indices.
+_KEY_PART = re.compile(r'([A-Za-z_][A-Za-z0-9_]*)((?:\[[0-9]+\])*)\Z')
+
+
+def split_key(key: str) -> list:
+    """``'team.uavs.vehicles[1].speed_mps'`` -> ``['team', 'uavs', 'vehicles', 1,
+    'speed_mps']``; :class:`ScenarioError` for a malformed key."""
+    parts: list = []
+    for part in str(key).split('.'):
+        m = _KEY_PART.match(part)
+        if m is None:
+            raise ScenarioError(f'{key}: not a dotted scenario key (like team.uavs.count or '
+                                f'team.uavs.vehicles[0].speed_mps)')
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in re.findall(r'[0-9]+', m.group(2)))
+    return parts
+
+
+def set_key(data: Any, key: str, value: Any, source: str = 'scenario') -> None:
+    """Set the dotted ``key`` of a parsed YAML scenario document to ``value``, in place.
+
+    Missing mappings on the way are created (``curves.samples`` in a file without
+    ``curves``); a list item must exist.  Whether the key is one the format knows, and the
+    value a valid one, is for :func:`parse_scenario` to say afterwards."""
+    try:
+        parts = split_key(key)
+    except ScenarioError as exc:
+        raise ScenarioError(f'{source}: {exc}') from None
+    cur = data
+    for i, part in enumerate(parts):
+        where = _key_text(parts[:i]) or 'top level'
+        last = i == len(parts) - 1
+        if isinstance(part, int):
+            if not isinstance(cur, list):
+                raise ScenarioError(f'{source}: {key}: {where} is {_tname(cur)}, not a list')
+            if part >= len(cur):
+                raise ScenarioError(f'{source}: {key}: {where} has {len(cur)} items, no '
+                                    f'item [{part}]')
+        elif not isinstance(cur, dict):
+            raise ScenarioError(f'{source}: {key}: {where} is {_tname(cur)}, not a mapping')
+        if last:
+            cur[part] = value
+        else:
+            if isinstance(part, str) and cur.get(part) is None:
+                cur[part] = [] if isinstance(parts[i + 1], int) else {}
+            cur = cur[part]
+
+
+def _key_text(parts) -> str:
+    out = ''
+    for p in parts:
+        out += f'[{p}]' if isinstance(p, int) else (f'.{p}' if out else p)
+    return out
+
+
+def _show(value: Any) -> str:
+    """A setting's value as written on a command line."""
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, default=str, separators=(',', ':'))
+
+
+def _read_document(name_or_path: str | Path):
+    """The parsed YAML document of a scenario, its name for messages and its folder."""
     s = str(name_or_path)
     if s in scenario_names() and not Path(s).exists():
         res = resources.files('wisar_msgs_py') / 'data' / f'{s}.yaml'
@@ -739,7 +820,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ScenarioError(f'{s}: cannot read: {exc.__class__.__name__}') from None
         source = str(p)
         base = p.parent
-    return parse_scenario(_load_yaml(text, source), source, base)
+    return _load_yaml(text, source), source, base
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -2,7 +2,7 @@
 
 ::
 
-    wisar_compare --scenario NAME|FILE [--targets N] [--seed S] [--jobs J]
+    wisar_compare --scenario NAME|FILE [--targets N] [--seed S] [--jobs J | --scheduler ADDRESS]
                   [--methods proposed,am1,am2] --out DIR
 
 Every method is run over ``N`` sampled targets (one target per mission) for every UGV radius
@@ -17,10 +17,12 @@ the scenario is one of the paper's), ``missions.csv`` (every mission's outcome) 
 ``results.png`` (a bar chart).  For the paper's scenarios (``table1``, ``table3``) the table
 printed at the end puts our figures beside the paper's.
 
-The work is split into :class:`wisar_sim.tasks.MissionTask` records run by the pure
-:func:`wisar_sim.tasks.run_task`; ``--jobs`` maps them over a local process pool, and the same
-records could be mapped by a cluster engine (``client.map(run_task, tasks)`` in Dask,
-``ray.remote(run_task)`` in Ray).
+The work is a task graph of plain records (:mod:`wisar_sim.tasks`): one plan task per method
+and radius, whose plan the mission tasks (:class:`wisar_sim.tasks.MissionTask`, run by the
+pure :func:`wisar_sim.tasks.run_task`) of that method and radius take.  ``--jobs`` runs the
+graph on a local process pool; ``--scheduler ADDRESS`` runs the same graph on a Dask
+distributed cluster (:mod:`wisar_sim.pools`, docs/scale.md).  The results are the same,
+digit for digit, either way.
 
 Bad input (an option, a scenario file) is refused with one line naming the key and the
 problem, exit status 2.
@@ -32,16 +34,17 @@ import argparse
 import csv
 import json
 import math
-import multiprocessing
 import sys
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
 
+from wisar_msgs_py.scenario import Scenario
 from wisar_sim import paper as paper_mod
-from wisar_sim.tasks import (HOW_UAV_THEN_UGV, HOW_UGV_ONLY, MissionTask, default_chunk,
-                             mission_context, plan_cache_dir, plan_tasks, prepare_task, run_task,
+from wisar_sim.pools import LocalPool, PoolError, borrowed, open_pool, print_notes
+from wisar_sim.tasks import (HOW_UAV_THEN_UGV, HOW_UGV_ONLY, MissionTask, ScenarioRef,
+                             default_chunk, mission_context, plan_tasks, prepare_task, run_task,
                              split_tasks)
 
 PROG = 'wisar_compare'
@@ -105,13 +108,49 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
                    help='number of sampled targets, one per mission (default 1000)')
     p.add_argument('--seed', type=_int_in(0, 2**63 - 1), default=None, metavar='S',
                    help='root seed (default: the scenario\'s seed)')
-    p.add_argument('--jobs', type=_int_in(1, MAX_JOBS), default=1, metavar='J',
-                   help='local worker processes (default 1: run in this process)')
+    add_executor_options(p)
     p.add_argument('--methods', type=_methods, default=None, metavar='LIST',
                    help='comma-separated methods (default: proposed,am1,am2)')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     return p
+
+
+def _address(text: str) -> str:
+    text = text.strip()
+    if not text or any(c.isspace() for c in text):
+        raise argparse.ArgumentTypeError(f'must be a scheduler address like '
+                                         f'tcp://host:8786, got {text!r}')
+    return text
+
+
+def add_executor_options(p: argparse.ArgumentParser):
+    """``--jobs J`` (local worker processes) or ``--scheduler ADDRESS`` (a Dask cluster)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument('--jobs', type=_int_in(1, MAX_JOBS), default=1, metavar='J',
+                   help='local worker processes (default 1: run in this process)')
+    g.add_argument('--scheduler', type=_address, default=None, metavar='ADDRESS',
+                   help='run the tasks on the Dask cluster of this scheduler '
+                        '(tcp://host:8786; see docs/scale.md)')
+
+
+def open_pool_from_args(args, prog: str = PROG):
+    """The executor of ``--jobs``/``--scheduler`` (notes about the cluster go to stderr);
+    :class:`UsageError` when the scheduler cannot be reached."""
+    try:
+        pool = open_pool(jobs=args.jobs, scheduler=args.scheduler)
+    except PoolError as exc:
+        raise UsageError(f'--scheduler: {exc}') from None
+    print_notes(pool, prog)
+    return pool
+
+
+def failure_line(exc: BaseException) -> str | None:
+    """One line for a run that the cluster gave up on (a task that killed its workers)."""
+    if type(exc).__name__ == 'KilledWorker':
+        return (f'the Dask cluster gave up on a task whose workers died '
+                f'(distributed.scheduler.allowed-failures): {" ".join(str(exc).split())}')
+    return None
 
 
 def _check_out(path: str) -> Path:
@@ -121,26 +160,32 @@ def _check_out(path: str) -> Path:
     return out
 
 
-def _load(scenario_arg: str):
-    """Load and validate the scenario; a task-ready source string (name or absolute path)."""
+def _load(scenario_arg):
+    """Load and validate the scenario (a name, a path, or a :class:`ScenarioRef` of one with
+    dotted keys set); ``(scenario, task-ready source)``: the name, the absolute path, or the
+    :class:`ScenarioRef` of the absolute path."""
     from wisar_msgs_py.scenario import ScenarioError, load_scenario, scenario_names
+    ref = scenario_arg if isinstance(scenario_arg, ScenarioRef) else None
+    base = ref.base if ref is not None else str(scenario_arg)
     try:
-        sc = load_scenario(scenario_arg)
+        sc = load_scenario(base, ref.values() if ref is not None else ())
     except ScenarioError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
     except OSError as exc:
-        raise UsageError(f'--scenario: cannot read {scenario_arg}: {exc.strerror}') from None
+        raise UsageError(f'--scenario: cannot read {base}: {exc.strerror}') from None
     from wisar_msgs_py.geo import check_layers
     from wisar_msgs_py.terrain import TerrainError
     try:
         check_layers(sc)
     except TerrainError as exc:
         raise UsageError(f'{sc.source}: {exc}') from None
-    p = Path(scenario_arg)
-    if scenario_arg in scenario_names() and not p.exists():
-        source = scenario_arg
+    p = Path(base)
+    if base in scenario_names() and not p.exists():
+        source = base
     else:
         source = str(p.resolve())
+    if ref is not None:
+        source = ScenarioRef(source, ref.settings)
     if not sc.team.ugvs and sc.sweep_ugv_radius_m:
         raise UsageError(f'{sc.source}: sweep.ugv_radius_m: the team has no UGVs')
     return sc, source
@@ -149,120 +194,14 @@ def _load(scenario_arg: str):
 # ----------------------------------------------------------------------------- running
 
 
-class LocalPool:
-    """A local process pool (``jobs`` workers) that maps task records over a top-level
-    function and hands results back in task order; ``jobs == 1`` runs in this process.
-
-    One pool serves several stages (the plan tasks, then the mission tasks), so its workers
-    keep what they have built.  ``start_method``: multiprocessing start method (default
-    ``fork`` where the platform has it, so the workers inherit the contexts already built
-    here; else ``spawn``: every function and record must then be importable and picklable,
-    which they are)."""
-
-    def __init__(self, jobs: int = 1, start_method: str | None = None):
-        self.jobs = max(1, int(jobs))
-        if start_method is None:
-            start_method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
-        self.start_method = start_method
-        self._ex = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        self.close(cancel=exc_type is not None)
-        return False
-
-    def close(self, cancel: bool = False):
-        if self._ex is not None:
-            self._ex.shutdown(wait=not cancel, cancel_futures=cancel)
-            self._ex = None
-
-    def _executor(self):
-        if self._ex is None:
-            self._ex = ProcessPoolExecutor(max_workers=self.jobs,
-                                           mp_context=multiprocessing.get_context(self.start_method))
-        return self._ex
-
-    def map(self, fn: Callable, tasks: list, on_result: Callable | None = None) -> list:
-        results: list = [None] * len(tasks)
-        if self.jobs == 1:
-            for i, t in enumerate(tasks):
-                results[i] = fn(t)
-                if on_result:
-                    on_result(tasks[i], results[i])
-            return results
-        ex = self._executor()
-        futures = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
-        pending = set(futures)
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for f in done:
-                    i = futures[f]
-                    results[i] = f.result()  # re-raises a worker's exception
-                    if on_result:
-                        on_result(tasks[i], results[i])
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
-        return results
-
-
-    def map_after(self, first_fn: Callable, first: list, then_fn: Callable, then: dict,
-                  on_first: Callable | None = None, on_result: Callable | None = None) -> list:
-        """Run the tasks ``first`` (with ``first_fn``) and, as soon as each of them is done,
-        the tasks ``then[i]`` that depend on it (with ``then_fn``); the results of all the
-        dependent tasks, in the order of ``then[0] + then[1] + ...``.  This is the task
-        graph of a comparison (a plan, then the missions that use it); a cluster engine runs
-        it the same way (Dask: ``client.submit(then_fn, t, plan_future)``)."""
-        order = [(i, j) for i in range(len(first)) for j in range(len(then.get(i, ())))]
-        results: dict = {}
-        if self.jobs == 1:
-            for i, t in enumerate(first):
-                r = first_fn(t)
-                if on_first:
-                    on_first(t, r)
-                for j, u in enumerate(then.get(i, ())):
-                    results[(i, j)] = then_fn(u)
-                    if on_result:
-                        on_result(u, results[(i, j)])
-            return [results[k] for k in order]
-        ex = self._executor()
-        futures = {ex.submit(first_fn, t): ('first', i, None) for i, t in enumerate(first)}
-        pending = set(futures)
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for f in done:
-                    kind, i, j = futures.pop(f)
-                    r = f.result()  # re-raises a worker's exception
-                    if kind == 'first':
-                        if on_first:
-                            on_first(first[i], r)
-                        for jj, u in enumerate(then.get(i, ())):
-                            g = ex.submit(then_fn, u)
-                            futures[g] = ('then', i, jj)
-                            pending.add(g)
-                    else:
-                        results[(i, j)] = r
-                        if on_result:
-                            on_result(then[i][j], r)
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
-        return [results[k] for k in order]
-
-
 def execute(tasks: list[MissionTask], *, jobs: int = 1,
             run_fn: Callable[[MissionTask], dict] = run_task,
             on_result: Callable[[MissionTask, dict], None] | None = None,
-            start_method: str | None = None) -> list[dict]:
-    """Run ``tasks`` with ``run_fn`` (a top-level function) on a :class:`LocalPool`; the
-    results in task order."""
-    with LocalPool(jobs if len(tasks) > 1 else 1, start_method) as pool:
+            start_method: str | None = None, scheduler: str | None = None) -> list[dict]:
+    """Run ``tasks`` with ``run_fn`` (a top-level function) on a :class:`LocalPool` or, with
+    ``scheduler``, a Dask cluster; the results in task order."""
+    with open_pool(jobs=jobs, scheduler=scheduler, start_method=start_method,
+                   tasks=len(tasks)) as pool:
         return pool.map(run_fn, tasks, on_result)
 
 
@@ -329,57 +268,118 @@ def _bar(enabled: bool, total: int, desc: str, unit: str):
                 smoothing=0.1)
 
 
-def run_comparison(scenario: str, *, targets: int = 1000, seed: int | None = None,
-                   jobs: int = 1, methods=None, run_fn=run_task, progress: bool = True,
-                   chunk: int | None = None, start_method: str | None = None) -> tuple[dict, list]:
-    """Run a comparison; ``(results, task_results)`` where ``results`` is the
-    ``results.json`` document.  Raises :class:`UsageError` on a bad scenario."""
-    sc, source = _load(scenario)
+#: ``plan_fn`` default: the plan tasks of the task graph when the missions are the real ones.
+DEFAULT = object()
+
+
+@dataclass
+class Comparison:
+    """One comparison, validated and split into its task graph (nothing run yet).
+
+    ``plans[i]`` builds the team plan that the mission tasks ``then[i]`` use; ``tasks`` are
+    all the mission tasks, in the order of the results (chunk-major)."""
+
+    scenario: Scenario
+    source: str | ScenarioRef
+    targets: int
+    seed: int
+    methods: tuple
+    radii: tuple
+    tasks: list
+    plans: list
+    then: dict = field(default_factory=dict)
+
+    @property
+    def missions(self) -> int:
+        return sum(t.size for t in self.tasks)
+
+    def document(self, task_results: list[dict], wall_s: float) -> dict:
+        """The ``results.json`` document of the finished comparison."""
+        return {
+            'scenario': self.scenario.name,
+            'targets': self.targets,
+            'seed': self.seed,
+            'wall_s': round(wall_s, 3),
+            'runs': aggregate(task_results, self.methods, self.radii),
+        }
+
+
+def prepare_comparison(scenario, *, targets: int = 1000, seed: int | None = None,
+                       methods=None, workers: int = 1, chunk: int | None = None,
+                       loaded=None) -> Comparison:
+    """Validate ``scenario`` (a name, a path or a :class:`ScenarioRef`) and split the
+    comparison into tasks for ``workers`` parallel workers.  ``loaded``: what
+    ``_load(scenario)`` returned, when it has been called already.  Raises
+    :class:`UsageError`."""
+    sc, source = loaded if loaded is not None else _load(scenario)
     seed = sc.seed if seed is None else int(seed)
     methods = tuple(methods or ('proposed', 'am1', 'am2'))
     radii = tuple(sc.sweep_ugv_radius_m) or (None,)
-    chunk = chunk or default_chunk(targets, len(methods) * len(radii), jobs)
+    chunk = chunk or default_chunk(targets, len(methods) * len(radii), workers)
     tasks = split_tasks(source, methods, radii, targets, seed, chunk)
-    total = sum(t.size for t in tasks)
+    plans = plan_tasks(source, methods, radii)
+    key = {(p.method, p.ugv_radius_m): i for i, p in enumerate(plans)}
+    then: dict = {}
+    for t in tasks:
+        then.setdefault(key[(t.method, t.ugv_radius_m)], []).append(t)
+    return Comparison(sc, source, targets, seed, methods, radii, tasks, plans, then)
 
-    t0 = time.perf_counter()
-    real = run_fn is run_task
-    pool = LocalPool(jobs if len(tasks) > 1 else 1, start_method)
-    if real and pool.jobs > 1 and pool.start_method == 'fork':
-        # Build the contexts (terrain, curves) once here; forked workers inherit them.
-        for r in radii:
-            mission_context(source, None if r is None else float(r))
-    bar = _bar(progress, total, sc.name, 'mission')
-    tick = (lambda t, r: bar.update(t.size)) if bar is not None else None
-    try:
-        with pool:
-            if real and pool.jobs > 1 and plan_cache_dir() is not None:
-                # The task graph: each team plan is built once, by one worker, into the plan
-                # cache; the missions that use it start as soon as it is there (while the
-                # other plans are still being built), and load it from the cache.
-                ptasks = plan_tasks(source, methods, radii)
-                key = {(p.method, p.ugv_radius_m): i for i, p in enumerate(ptasks)}
-                then: dict = {}
-                for t in tasks:
-                    then.setdefault(key[(t.method, t.ugv_radius_m)], []).append(t)
-                done = pool.map_after(prepare_task, ptasks, run_fn, then, on_result=tick)
-                by_task = {id(u): r for u, r in zip((u for i in range(len(ptasks))
-                                                    for u in then.get(i, ())), done)}
-                task_results = [by_task[id(t)] for t in tasks]
-            else:
-                task_results = pool.map(run_fn, tasks, tick)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - t0
-    results = {
-        'scenario': sc.name,
-        'targets': targets,
-        'seed': seed,
-        'wall_s': round(wall, 3),
-        'runs': aggregate(task_results, methods, radii),
-    }
-    return results, task_results
+
+def run_graph(pool, comparisons: list[Comparison], *, run_fn=run_task, plan_fn=DEFAULT,
+              on_plan: Callable | None = None, on_result: Callable | None = None) -> list[list]:
+    """Run the task graphs of ``comparisons`` together on ``pool``; each comparison's task
+    results in its task order.
+
+    With ``plan_fn`` (default :func:`wisar_sim.tasks.prepare_task` when ``run_fn`` is
+    :func:`~wisar_sim.tasks.run_task`, else none) each team plan is built once, by one
+    worker, and handed to the missions that use it (``run_fn(task, plan record)``), which
+    start as soon as their plan is there; without, ``run_fn(task)`` runs every task."""
+    if plan_fn is DEFAULT:
+        plan_fn = prepare_task if run_fn is run_task else None
+    if plan_fn is None:
+        tasks = [t for c in comparisons for t in c.tasks]
+        done = pool.map(run_fn, tasks, on_result)
+    else:
+        first, then, tasks = [], {}, []
+        for c in comparisons:
+            for i, p in enumerate(c.plans):
+                then[len(first)] = list(c.then.get(i, ()))
+                first.append(p)
+        tasks = [u for i in range(len(first)) for u in then[i]]
+        done = pool.map_after(plan_fn, first, run_fn, then, on_first=on_plan,
+                              on_result=on_result)
+    by_task = {id(u): r for u, r in zip(tasks, done)}
+    return [[by_task[id(t)] for t in c.tasks] for c in comparisons]
+
+
+def run_comparison(scenario, *, targets: int = 1000, seed: int | None = None,
+                   jobs: int = 1, methods=None, run_fn=run_task, progress: bool = True,
+                   chunk: int | None = None, start_method: str | None = None,
+                   scheduler: str | None = None, plan_fn=DEFAULT,
+                   pool=None) -> tuple[dict, list]:
+    """Run a comparison; ``(results, task_results)`` where ``results`` is the
+    ``results.json`` document.  ``scheduler``: the address of a Dask scheduler to run the
+    tasks on instead of ``jobs`` local processes; ``pool``: an open executor
+    (:mod:`wisar_sim.pools`) to use instead of either.  Raises :class:`UsageError` on a bad
+    scenario, :class:`~wisar_sim.pools.PoolError` on a scheduler that cannot be reached."""
+    loaded = _load(scenario)  # refuse a bad scenario before connecting to anything
+    with borrowed(pool, jobs=jobs, scheduler=scheduler, start_method=start_method) as pool:
+        cmp = prepare_comparison(scenario, targets=targets, seed=seed, methods=methods,
+                                 workers=pool.workers, chunk=chunk, loaded=loaded)
+        t0 = time.perf_counter()
+        if run_fn is run_task and pool.inherits_memory:
+            # Build the contexts (terrain, curves) once here; forked workers inherit them.
+            for r in cmp.radii:
+                mission_context(cmp.source, None if r is None else float(r))
+        bar = _bar(progress, cmp.missions, cmp.scenario.name, 'mission')
+        tick = (lambda t, r: bar.update(t.size)) if bar is not None else None
+        try:
+            task_results = run_graph(pool, [cmp], run_fn=run_fn, plan_fn=plan_fn,
+                                     on_result=tick)[0]
+        finally:
+            if bar is not None:
+                bar.close()
+    return cmp.document(task_results, time.perf_counter() - t0), task_results
 
 
 # ----------------------------------------------------------------------------- output
@@ -517,28 +517,35 @@ def _margin_note(ours, paper) -> str:
 
 
 def main(argv=None) -> int:
+    pool = None
     try:
         args = build_parser().parse_args(argv)
         out = _check_out(args.out)
         sc, _ = _load(args.scenario)
-        results, task_results = run_comparison(args.scenario, targets=args.targets,
-                                               seed=args.seed, jobs=args.jobs,
-                                               methods=args.methods,
-                                               progress=not args.no_progress)
+        pool = open_pool_from_args(args)
+        with pool:
+            results, task_results = run_comparison(args.scenario, targets=args.targets,
+                                                   seed=args.seed, methods=args.methods,
+                                                   progress=not args.no_progress, pool=pool)
     except UsageError as exc:
         print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f'{PROG}: interrupted', file=sys.stderr)
         return 130
+    except Exception as exc:
+        line = failure_line(exc)
+        if line is None:
+            raise
+        print(f'{PROG}: {line}', file=sys.stderr)
+        return 1
     table = paper_mod.paper_table(sc)
     paths = write_outputs(results, out, table=table, task_results=task_results)
     print(format_table(results, table))
     missions = results['targets'] * len(results['runs'])
     rate = missions / results['wall_s'] if results['wall_s'] > 0 else math.inf
     print(f'{missions} missions in {results["wall_s"]:.1f} s ({rate:.0f} missions/s, '
-          f'{args.jobs} job{"s" if args.jobs != 1 else ""}); wrote '
-          + ', '.join(str(p) for p in paths.values()))
+          f'{pool.describe()}); wrote ' + ', '.join(str(p) for p in paths.values()))
     return 0
 
 

@@ -15,6 +15,15 @@ and radius (common random numbers: the methods are compared on the same lost per
 
 A worker builds a scenario's mission context (terrain and iso-probability curves) once and
 keeps it for the tasks that follow (:func:`mission_context`).
+
+The task graph of a comparison: one :class:`PlanTask` per (method, radius) builds the team
+plan (:func:`prepare_task`), and the mission tasks of that method and radius take its record,
+plan included, as their second argument (:func:`run_task`).  An executor
+(:mod:`wisar_sim.pools`: a local process pool or a Dask cluster) runs the plan tasks first
+and releases each mission task as soon as its plan is there.
+
+A task names its scenario by a shipped name, an absolute path, or a :class:`ScenarioRef`
+(one of those with dotted keys set: a combination of a sweep).
 """
 
 from __future__ import annotations
@@ -97,15 +106,40 @@ class VariantPlanner:
 
 
 @dataclass(frozen=True)
+class ScenarioRef:
+    """A scenario (shipped name or absolute path) with dotted keys set before it is
+    validated: ``settings`` is ``((key, value as JSON text), ...)``, applied in order by
+    :func:`wisar_msgs_py.scenario.load_scenario`.  Picklable and hashable, so a worker
+    rebuilds (and caches) the same scenario from the record alone."""
+
+    base: str
+    settings: tuple = ()
+
+    @classmethod
+    def of(cls, base: str, settings) -> 'ScenarioRef':
+        """From ``(key, value)`` pairs with Python values (lists, numbers, strings...)."""
+        import json
+        return cls(base, tuple((str(k), json.dumps(v, default=str)) for k, v in settings))
+
+    def values(self) -> tuple:
+        """``((key, value), ...)`` with the values decoded."""
+        import json
+        return tuple((k, json.loads(v)) for k, v in self.settings)
+
+    def __str__(self) -> str:
+        return self.base + ''.join(f' {k}={v}' for k, v in self.settings)
+
+
+@dataclass(frozen=True)
 class MissionTask:
     """Missions ``start .. stop-1`` of one (scenario, method, UGV radius).
 
-    ``scenario`` is a shipped scenario name or an absolute path to a YAML file (readable by the
-    worker); ``ugv_radius_m`` None keeps the scenario's own UGV radius; ``seed`` is the root
+    ``scenario`` is a shipped scenario name, an absolute path to a YAML file (readable by the
+    worker) or a :class:`ScenarioRef`; ``ugv_radius_m`` None keeps the scenario's own UGV radius; ``seed`` is the root
     seed of the whole comparison.
     """
 
-    scenario: str
+    scenario: str | ScenarioRef
     method: str
     ugv_radius_m: float | None
     seed: int
@@ -131,7 +165,7 @@ class MissionTask:
         return asdict(self)
 
 
-def split_tasks(scenario: str, methods, radii, targets: int, seed: int,
+def split_tasks(scenario: str | ScenarioRef, methods, radii, targets: int, seed: int,
                 chunk: int) -> list[MissionTask]:
     """All the tasks of a comparison, ``chunk`` targets (at most) per task.
 
@@ -170,9 +204,11 @@ def default_chunk(targets: int, groups: int, jobs: int) -> int:
 
 
 @functools.lru_cache(maxsize=4)
-def load_source(scenario: str):
+def load_source(scenario: str | ScenarioRef):
     """The parsed scenario of a task (cached per worker process)."""
     from wisar_msgs_py.scenario import load_scenario
+    if isinstance(scenario, ScenarioRef):
+        return load_scenario(scenario.base, scenario.values())
     return load_scenario(scenario)
 
 
@@ -242,18 +278,25 @@ def plan_cache_dir():
     return default_cache_dir() / 'plans'
 
 
-@functools.lru_cache(maxsize=1)
-def code_digest() -> str:
-    """Hash of every source file of the packages the team planners live in (but the ROS
-    adapters, command lines and plots: :data:`_NOT_PLANNING`)."""
+#: The packages a mission's outcome depends on, and the modules of them it does not
+#: (the tools that only schedule, tabulate or draw the missions).
+MISSION_PACKAGES = _CODE_PACKAGES + ('wisar_agents', 'wisar_sim')
+NOT_MISSIONS = _NOT_PLANNING + ('compare', 'sweep', 'replay', 'export', 'paper', 'pools')
+
+
+@functools.lru_cache(maxsize=4)
+def code_digest(packages: tuple = _CODE_PACKAGES, skip: tuple = _NOT_PLANNING) -> str:
+    """Hash of every source file of ``packages`` (default: those the team planners live in)
+    but the modules whose names contain a word of ``skip`` (default: the ROS adapters,
+    command lines and plots, :data:`_NOT_PLANNING`), and of the numpy and scipy versions."""
     import hashlib
     import importlib
     from pathlib import Path
     h = hashlib.sha256()
-    for pkg in _CODE_PACKAGES:
+    for pkg in packages:
         root = Path(importlib.import_module(pkg).__file__).parent
         for f in sorted(root.rglob('*.py')):
-            if any(w in f.stem for w in _NOT_PLANNING):
+            if any(w in f.stem for w in skip):
                 continue
             h.update(str(f.relative_to(root)).encode())
             h.update(f.read_bytes())
@@ -298,9 +341,13 @@ def plan_key(ctx, method: str) -> str:
     return hashlib.sha256(doc.encode()).hexdigest()[:32]
 
 
-def team_plan(ctx, method: str):
+def team_plan(ctx, method: str, given=None):
     """The initial team plan of ``method`` for ``ctx``: from this process's memory, from the
-    disk cache, or built (:meth:`MissionContext.team_plan`) and stored."""
+    disk cache, or built (:meth:`MissionContext.team_plan`) and stored.  ``given``: the plan
+    already built elsewhere (by a plan task on another worker); it is kept in memory unless
+    this process already holds the same plan."""
+    if given is not None:
+        return ctx.cached(('comparison_plan', method), lambda: given)
     return ctx.cached(('comparison_plan', method), lambda: _load_or_build_plan(ctx, method))
 
 
@@ -334,7 +381,7 @@ def _load_or_build_plan(ctx, method):
 class PlanTask:
     """Build (and cache) the team plan of one (scenario, method, UGV radius)."""
 
-    scenario: str
+    scenario: str | ScenarioRef
     method: str
     ugv_radius_m: float | None
 
@@ -346,7 +393,7 @@ class PlanTask:
         return asdict(self)
 
 
-def plan_tasks(scenario: str, methods, radii) -> list[PlanTask]:
+def plan_tasks(scenario: str | ScenarioRef, methods, radii) -> list[PlanTask]:
     """One plan task per (method, radius), method-major: the proposed method's plans, the
     slowest to build, go first so that a pool balances its workers."""
     return [PlanTask(scenario, m, None if r is None else float(r)) for m in methods
@@ -354,27 +401,38 @@ def plan_tasks(scenario: str, methods, radii) -> list[PlanTask]:
 
 
 def prepare_task(task: PlanTask) -> dict:
-    """Build the context and the team plan of ``task`` into the caches; a small record."""
+    """Build the context and the team plan of ``task`` (into the caches too).
+
+    Returns ``{'task', 'seconds' (wall time of this call), 'success', 'message', 'plan'}``;
+    ``plan`` is the team plan itself, which the mission tasks of the same method and radius
+    take (:func:`run_task`), so that no worker has to build it again."""
     import time
     t0 = time.perf_counter()
     ctx = mission_context(task.scenario, task.ugv_radius_m, task.method)
     plan = team_plan(ctx, method_base(task.method))
     return {'task': task.to_dict(), 'seconds': round(time.perf_counter() - t0, 3),
             'success': bool(getattr(plan, 'success', True)),
-            'message': str(getattr(plan, 'message', ''))}
+            'message': str(getattr(plan, 'message', '')), 'plan': plan}
 
 
-def run_task(task: MissionTask) -> dict:
+def run_task(task: MissionTask, prepared: dict | None = None) -> dict:
     """Run the missions of ``task`` with the mission engine; a plain, JSON-ready record.
+
+    ``prepared``: the record of the task's plan task (:func:`prepare_task`), whose plan the
+    missions then use; without it the plan comes from this process's caches or is built.
 
     Returns ``{'task': task fields, 'uav_radius_m', 'ugv_radius_m', 'index': [i...],
     'how': ['uav_then_ugv'|'ugv_only'|None, ...], 'intercept_s': [float|None, ...],
-    'found_time_s': [float|None, ...]}``, one entry per target in index order.
+    'found_time_s': [float|None, ...], 'seconds': wall time of this call}``, one entry per
+    target in index order.
     """
+    import time
     from wisar_sim.engine import run_targets
+    t0 = time.perf_counter()
     ctx = mission_context(task.scenario, task.ugv_radius_m, task.method)
     base = method_base(task.method)
-    results = run_targets(ctx, base, task.seeds(), plan=team_plan(ctx, base))
+    plan = team_plan(ctx, base, None if prepared is None else prepared['plan'])
+    results = run_targets(ctx, base, task.seeds(), plan=plan)
     if len(results) != task.size:
         raise RuntimeError(f'run_targets returned {len(results)} results for {task.size} seeds')
     sc = ctx.scenario
@@ -391,4 +449,5 @@ def run_task(task: MissionTask) -> dict:
                         for r in results],
         'found_time_s': [None if not r.found or r.found_time_s is None
                          else float(r.found_time_s) for r in results],
+        'seconds': round(time.perf_counter() - t0, 3),
     }

@@ -1,4 +1,5 @@
-"""Figures of the comparison and replay tools: bar charts, mission snapshots, animated GIFs.
+"""Figures of the comparison, sweep and replay tools: bar charts, sweep lines, mission
+snapshots, animated GIFs.
 
 matplotlib is imported inside the functions (the Agg backend unless one is already chosen),
 so importing this module costs nothing and headless runs need no display.  Every function
@@ -100,6 +101,84 @@ def comparison_chart(results: dict, path, *, table=None, title: str | None = Non
                 title += f' (black: paper {table.title})'
         fig.suptitle(title, fontsize=10)
         fig.tight_layout(rect=(0, 0.07, 1, 1))
+        path = Path(path)
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+    return path
+
+
+# ----------------------------------------------------------------------------- sweep
+
+_RADIUS_STYLES = ('-', '--', ':', '-.')
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def sweep_chart(rows: list[dict], settings: dict, path, *, targets: int,
+                title: str | None = None) -> Path:
+    """Targets found against each swept key (``sweep.json`` rows).
+
+    One panel per key of ``settings`` (``{key: [values...]}``, in sweep order), with the
+    key's values along x (numeric keys on a numeric axis, others as categories); a line per
+    method (colour) and UGV radius (line style).  When several keys are swept, a point is
+    the mean over the combinations that share that value of the key."""
+    from wisar_sim.paper import METHOD_LABELS
+    plt = _plt()
+    import json
+
+    import numpy as np
+    keys = list(settings)
+    methods = list(dict.fromkeys(r['method'] for r in rows))
+    radii = list(dict.fromkeys(r['ugv_radius_m'] for r in rows))
+    ncol = min(3, len(keys))
+    nrow = -(-len(keys) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.6 * nrow + 0.6), squeeze=False)
+    try:
+        for n, key in enumerate(keys):
+            ax = axes[n // ncol][n % ncol]
+            values = list(settings[key])
+            numeric = all(_is_number(v) for v in values)
+            xs = np.array(values, float) if numeric else np.arange(len(values), dtype=float)
+            order = np.argsort(xs, kind='stable')
+            for k, m in enumerate(methods):
+                for j, r in enumerate(radii):
+                    ys = []
+                    for v in values:
+                        tot = [row['total'] for row in rows if row['method'] == m
+                               and row['ugv_radius_m'] == r and row[key] == v]
+                        ys.append(float(np.mean(tot)) if tot else np.nan)
+                    ys = np.array(ys)
+                    ax.plot(xs[order], ys[order], _RADIUS_STYLES[j % len(_RADIUS_STYLES)],
+                            color=_colour(m, k), marker='o', markersize=4, linewidth=1.6)
+            if not numeric:
+                ax.set_xticks(xs, [v if isinstance(v, str) else json.dumps(v) for v in values])
+            elif len(values) <= 12:
+                ax.set_xticks(xs, [f'{v:g}' for v in values])
+            others = [k2 for k2 in keys if k2 != key]
+            ax.set_title(key + (f'\n(mean over {", ".join(others)})' if others else ''),
+                         fontsize=9)
+            ax.set_xlabel(key, fontsize=8)
+            ax.set_ylabel(f'targets found (of {targets})', fontsize=8)
+            ax.set_ylim(0, max(1.0, ax.get_ylim()[1] * 1.05))
+            ax.grid(alpha=0.3)
+        for n in range(len(keys), nrow * ncol):
+            axes[n // ncol][n % ncol].set_visible(False)
+        from matplotlib.lines import Line2D
+        handles = [Line2D([], [], color=_colour(m, k), lw=2, label=METHOD_LABELS.get(m, m))
+                   for k, m in enumerate(methods)]
+        if len(radii) > 1:
+            handles += [Line2D([], [], color='#555555', lw=1.6,
+                               linestyle=_RADIUS_STYLES[j % len(_RADIUS_STYLES)],
+                               label=f'r_UGV {"-" if r is None else f"{r:g}"} m')
+                        for j, r in enumerate(radii)]
+        fig.legend(handles=handles, loc='lower center', ncol=min(len(handles), 8), fontsize=8,
+                   frameon=False)
+        if title:
+            fig.suptitle(title, fontsize=10)
+        fig.tight_layout(rect=(0, 0.08 if nrow == 1 else 0.05, 1, 1))
         path = Path(path)
         fig.savefig(path, dpi=110)
     finally:
