@@ -521,3 +521,34 @@ def test_ctrl_c_stops_a_sweep_leaving_nothing_and_a_rerun_goes_on(tiny, procs, t
     assert f'reusing {done} of 6 combinations' in again.stderr()
     rows = list(csv.DictReader((out / 'sweep.csv').open()))
     assert len(rows) == 6 * 2
+
+
+def test_an_unreachable_scheduler_is_refused_in_one_line(tmp_path, capsys):
+    import dask
+    import socket
+    with socket.socket() as s:  # a local port with nothing listening on it
+        s.bind(('127.0.0.1', 0))
+        port = s.getsockname()[1]
+    with dask.config.set({'distributed.comm.timeouts.connect': '2s'}):
+        rc = compare.main(['--scenario', 'table1', '--targets', '2', '--methods', 'am1',
+                           '--scheduler', f'tcp://127.0.0.1:{port}', '--out',
+                           str(tmp_path / 'o'), '--no-progress'])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    assert err[0].startswith(f'wisar_compare: --scheduler: cannot connect to the Dask '
+                             f'scheduler at tcp://127.0.0.1:{port}'), err[0]
+    assert compare.main(['--scenario', 'table1', '--jobs', '2', '--scheduler', 'x:1',
+                         '--out', str(tmp_path / 'o')]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ['wisar_compare: --scheduler: not allowed with argument --jobs']
+    assert not (tmp_path / 'o').exists()
+
+
+def test_a_task_that_keeps_killing_workers_ends_the_run_in_one_line():
+    import types
+    from distributed.scheduler import KilledWorker
+    exc = KilledWorker('run_task-abc', types.SimpleNamespace(address='tcp://127.0.0.1:1'), 3)
+    line = compare.failure_line(exc)
+    assert line == ('the Dask cluster gave up on task run_task-abc: 4 workers died running it '
+                    '(distributed.scheduler.allowed-failures = 3); see the workers\' logs')
+    assert compare.failure_line(ValueError('x')) is None

@@ -148,8 +148,11 @@ def open_pool_from_args(args, prog: str = PROG):
 def failure_line(exc: BaseException) -> str | None:
     """One line for a run that the cluster gave up on (a task that killed its workers)."""
     if type(exc).__name__ == 'KilledWorker':
-        return (f'the Dask cluster gave up on a task whose workers died '
-                f'(distributed.scheduler.allowed-failures): {" ".join(str(exc).split())}')
+        n = getattr(exc, 'allowed_failures', None)
+        tries = f'{n + 1} workers' if isinstance(n, int) else 'the workers'
+        return (f'the Dask cluster gave up on task {getattr(exc, "task", "?")}: {tries} died '
+                f'running it (distributed.scheduler.allowed-failures = {n}); see the workers\' '
+                f'logs')
     return None
 
 

@@ -218,11 +218,12 @@ class DaskPool(_Pool):
     ``KilledWorker``).  Closing the pool cancels what has not run and disconnects; the
     cluster itself stays up for the next run."""
 
-    def __init__(self, address: str, *, timeout_s: float = 20.0):
+    def __init__(self, address: str):
         from distributed import Client
         self.address = address
         try:
-            self.client = Client(address, timeout=timeout_s, set_as_default=False)
+            # Connecting waits up to distributed.comm.timeouts.connect (30 s by default).
+            self.client = Client(address, set_as_default=False)
         except (OSError, ValueError, TypeError) as exc:
             text = ' '.join(str(exc).split()) or type(exc).__name__
             raise PoolError(f'cannot connect to the Dask scheduler at {address}: {text}') from None
