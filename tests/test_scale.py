@@ -338,10 +338,14 @@ def cluster(tmp_path_factory):
     """A LocalCluster of 2 worker processes with one thread each, its own cache."""
     distributed = pytest.importorskip('distributed')
     cache = tmp_path_factory.mktemp('dask_cache')
+    import dask
     mp = pytest.MonkeyPatch()
     mp.setenv('WISAR_CACHE_DIR', str(cache))  # the workers inherit it
-    cl = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None, host='127.0.0.1')
+    # The scheduler reads this when it starts: a task may see 3 workers die under it (the
+    # default, said here because the killed-worker test depends on it).
+    with dask.config.set({'distributed.scheduler.allowed-failures': ALLOWED_FAILURES}):
+        cl = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                      dashboard_address=None, host='127.0.0.1')
     try:
         yield cl
     finally:
@@ -349,7 +353,12 @@ def cluster(tmp_path_factory):
         mp.undo()
 
 
-KW = dict(targets=12, seed=3, methods=('am1', 'am2'), progress=False, chunk=3)
+ALLOWED_FAILURES = 3
+
+
+#: The cluster runs 12 targets in tasks of 3; the reference, in this process, in one task.
+KW = dict(targets=12, seed=3, methods=('am1', 'am2'), progress=False)
+CLUSTER_CHUNK = 3
 
 
 @pytest.fixture(scope='module')
@@ -379,10 +388,12 @@ def _contexts_built() -> int:
 def test_dask_cluster_equals_one_job_digit_for_digit(tiny, cluster, reference):
     from distributed import Client
     one, tr1 = reference
-    two, tr2 = compare.run_comparison(tiny, scheduler=cluster.scheduler_address, **KW)
+    two, tr2 = compare.run_comparison(tiny, scheduler=cluster.scheduler_address,
+                                      chunk=CLUSTER_CHUNK, **KW)
+    assert [len(r['index']) for r in tr1] == [12] * 4
+    assert [len(r['index']) for r in tr2] == [3] * 16
     assert two['runs'] == one['runs']
     assert compare.mission_rows(tr2) == compare.mission_rows(tr1)
-    assert [r['index'] for r in tr2] == [r['index'] for r in tr1]
     # an eventful sample, spread over both workers
     assert sum(r['total'] for r in one['runs']) >= 10
     with Client(cluster.scheduler_address, set_as_default=False) as c:
@@ -406,7 +417,6 @@ def gated_run(gate_dir: str, task: MissionTask, prepared=None) -> dict:
 @pytest.mark.slow
 def test_a_killed_worker_has_its_tasks_rerun_with_identical_results(tiny, cluster, reference,
                                                                     tmp_path):
-    import dask
     one, tr1 = reference
     gate = tmp_path / 'gate'
     gate.mkdir()
@@ -416,22 +426,22 @@ def test_a_killed_worker_has_its_tasks_rerun_with_identical_results(tiny, cluste
         try:
             got['result'] = compare.run_comparison(
                 tiny, scheduler=cluster.scheduler_address, run_fn=functools.partial(
-                    gated_run, str(gate)), plan_fn=tasks.prepare_task, **KW)
+                    gated_run, str(gate)), plan_fn=tasks.prepare_task, chunk=CLUSTER_CHUNK,
+                **KW)
         except BaseException as exc:  # handed to the test thread
             got['error'] = exc
 
-    with dask.config.set({'distributed.scheduler.allowed-failures': 3}):
-        th = threading.Thread(target=run, daemon=True)
-        th.start()
-        marker = rosproc.wait_for(lambda: sorted(gate.glob('start-am1-5-0-*')), 600,
-                                  'the gated mission task to start on a worker')
-        victim = int(marker[0].name.rsplit('-', 1)[1])
-        assert victim != os.getpid()
-        os.kill(victim, signal.SIGKILL)
-        rosproc.wait_for(lambda: (rosproc._proc_stat(victim) or ('X',))[0] in ('Z', 'X'), 30,
-                         'the worker to die')
-        (gate / 'open').touch()
-        th.join(900)
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    marker = rosproc.wait_for(lambda: sorted(gate.glob('start-am1-5-0-*')), 600,
+                              'the gated mission task to start on a worker')
+    victim = int(marker[0].name.rsplit('-', 1)[1])
+    assert victim != os.getpid()
+    os.kill(victim, signal.SIGKILL)
+    rosproc.wait_for(lambda: (rosproc._proc_stat(victim) or ('X',))[0] in ('Z', 'X'), 30,
+                     'the worker to die')
+    (gate / 'open').touch()
+    th.join(900)
     assert not th.is_alive(), 'the comparison did not finish'
     assert 'error' not in got, got.get('error')
     two, tr2 = got['result']
