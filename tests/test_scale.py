@@ -561,4 +561,8 @@ def test_a_task_that_keeps_killing_workers_ends_the_run_in_one_line():
     line = compare.failure_line(exc)
     assert line == ('the Dask cluster gave up on task run_task-abc: 4 workers died running it '
                     '(distributed.scheduler.allowed-failures = 3); see the workers\' logs')
+    from distributed.client import FutureCancelledError
+    line = compare.failure_line(FutureCancelledError('run_task-abc', 'scheduler-disconnected'))
+    assert line.startswith('the Dask cluster cancelled task run_task-abc (the scheduler went '
+                           'away') and 'scheduler-disconnected' in line
     assert compare.failure_line(ValueError('x')) is None

@@ -153,6 +153,10 @@ def failure_line(exc: BaseException) -> str | None:
         return (f'the Dask cluster gave up on task {getattr(exc, "task", "?")}: {tries} died '
                 f'running it (distributed.scheduler.allowed-failures = {n}); see the workers\' '
                 f'logs')
+    if type(exc).__name__ in ('FutureCancelledError', 'CancelledError') and getattr(
+            exc, 'key', None) is not None:
+        return (f'the Dask cluster cancelled task {exc.key} (the scheduler went away, or '
+                f'another client cancelled it): {" ".join(str(exc).split())}')
     return None
 
 
