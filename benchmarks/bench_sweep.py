@@ -3,6 +3,7 @@ LocalCluster of two worker processes.
 
     .venv/bin/python benchmarks/bench_sweep.py [--scenario table1] [--targets 200]
                                                 [--set KEY=V1,V2 ...] [--methods am1,am2]
+    .venv/bin/python benchmarks/bench_sweep.py --per-task 5
 
 Each run is ``scripts/sweep.sh`` as a user starts it (one process, from interpreter start to
 the last file written), into a fresh output directory.  The team plans are built in every
@@ -10,7 +11,10 @@ run (``WISAR_PLAN_CACHE=0``); the iso-probability curves come from the disk cach
 first, untimed run fills.  The LocalCluster (``n_workers=2, threads_per_worker=1``) is
 started before its run and not timed.  Prints, per run, the process's wall time, the
 ``wall_s`` the sweep reports and the workers' seconds summed over the rows, and checks that
-the three runs found the same targets.  The figures go into docs/scale.md.
+the three runs found the same targets.  ``--per-task N`` times instead one plan task and one
+mission task of table1, N times, alternately in a local pool worker and in a Dask worker:
+the wall and CPU seconds (the whole worker process's, its own threads included).  The
+figures go into docs/scale.md.
 """
 
 from __future__ import annotations
@@ -29,13 +33,53 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def one_task(_=None):
+    """One plan task and one mission task of table1 (AM-2, r_UGV 15 m, 200 targets), from a
+    cold context; (wall s, CPU s of the whole process) spent on them."""
+    from wisar_sim import tasks
+    t0, c0 = time.perf_counter(), time.process_time()
+    rec = tasks.prepare_task(tasks.PlanTask('table1', 'am2', 15.0))
+    tasks.run_task(tasks.MissionTask('table1', 'am2', 15.0, 1, 0, 200), rec)
+    tasks.clear_caches()
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def per_task(rounds: int):
+    """The same task, alternately in a local pool worker and in a Dask worker (one each)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from distributed import Client, LocalCluster
+    os.environ['WISAR_PLAN_CACHE'] = '0'
+    got = {'local worker': [], 'Dask worker': []}
+    with LocalCluster(n_workers=1, processes=True, threads_per_worker=1,
+                      dashboard_address=None, host='127.0.0.1') as cl, Client(cl) as c, \
+            ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('fork')) as ex:
+        ex.submit(one_task).result()
+        c.submit(one_task, pure=False).result()  # both warm (imports, curve cache)
+        for _ in range(rounds):
+            got['local worker'].append(ex.submit(one_task).result())
+            got['Dask worker'].append(c.submit(one_task, pure=False).result())
+    for name, v in got.items():
+        w = sorted(x[0] for x in v)
+        cpu = sorted(x[1] for x in v)
+        print(f'one task in a {name:>12}: wall median {w[len(w) // 2]:.2f} s, CPU median '
+              f'{cpu[len(cpu) // 2]:.2f} s (min {cpu[0]:.2f}, max {cpu[-1]:.2f}) over {rounds}')
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--scenario', default='table1')
     ap.add_argument('--targets', type=int, default=200)
     ap.add_argument('--set', dest='settings', action='append', default=None)
     ap.add_argument('--methods', default='am1,am2')
+    ap.add_argument('--per-task', type=int, default=0, metavar='N',
+                    help='instead: time one task N times in a local worker and in a Dask '
+                         'worker, alternately')
     args = ap.parse_args(argv)
+    if args.per_task:
+        per_task(args.per_task)
+        return 0
     settings = args.settings or ['team.uavs.count=1,2', 'team.ugvs.speed_mps=5,10']
 
     tmp = Path(tempfile.mkdtemp(prefix='bench_sweep_'))
