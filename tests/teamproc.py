@@ -14,7 +14,7 @@ import rosproc
 
 RUN_TEAM = str(rosproc.REPO_ROOT / 'scripts' / 'run_team.sh')
 SEED = 32  # example1 with this mission seed: uav_1 finds the true target early (the test checks)
-START_S = 90  # deadline for 15 nodes to come up on a loaded 2-core machine
+START_S = 150  # deadline for 15 nodes to come up (and plan) on a loaded 2-core machine
 
 
 def run_team(procs, run_dir: Path, *args, name='run_team'):
@@ -77,9 +77,13 @@ class Observer:
         self.events, self.clock, self.states = [], [], {}
         self.history: dict = {}
         self.steps: dict = {}
-        self.node.create_subscription(String, T.EVENTS,
-                                      lambda m: self.events.append(C.loads(m.data)),
-                                      T.QOS_EVENTS.profile())
+        def on_event(m):
+            try:
+                self.events.append(C.string_to_event(m).to_dict())
+            except C.MessageError:
+                pass  # a test's own garbage
+
+        self.node.create_subscription(String, T.EVENTS, on_event, T.QOS_EVENTS.profile())
         self.node.create_subscription(Clock, T.CLOCK,
                                       lambda m: self.clock.append(C.from_stamp(m.clock)),
                                       T.QOS_CLOCK_SUB.profile())
@@ -88,7 +92,7 @@ class Observer:
 
     def watch_heartbeat(self, name):
         """Follow ``name``'s heartbeat: ``states[name]`` its latest state, ``history[name]``
-        every ``(monotonic time, state, k)`` received."""
+        every ``(monotonic time, state, k, busy)`` received."""
         import time
         from diagnostic_msgs.msg import DiagnosticStatus
         self.history.setdefault(name, [])
@@ -96,7 +100,7 @@ class Observer:
         def on_beat(m, n=name):
             info = self._hb(m)
             self.states[n] = info['state']
-            self.history[n].append((time.monotonic(), info['state'], info['k']))
+            self.history[n].append((time.monotonic(), info['state'], info['k'], info['busy']))
 
         self.node.create_subscription(DiagnosticStatus, self.T.heartbeat_topic(name), on_beat,
                                       self.T.QOS_HEARTBEAT.profile())
@@ -119,6 +123,13 @@ class Observer:
 
     def until(self, predicate, timeout_s, what):
         return rosproc.spin_until(self.executor, predicate, timeout_s, what)
+
+    def until_exit(self, child, timeout_s) -> int:
+        """Wait for ``child`` to exit, spinning (so that what the run says meanwhile is
+        heard); its exit code."""
+        self.until(lambda: not child.running(), timeout_s, f'{child.name} to exit\n'
+                   f'{child.describe()}')
+        return child.returncode
 
     def event(self, type_, **fields):
         for e in self.events:

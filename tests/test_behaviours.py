@@ -109,6 +109,32 @@ def test_interception_time_is_the_analytic_minimum():
     assert abs((t_meet - t_start) - T) / T < 0.01
 
 
+def test_interceptor_is_slowed_by_the_slope_along_its_heading():
+    """Eq. 17's speed model in the interception (Section 4.2.1): on the plane h = 0.12 x the
+    UGV heading for a target up the slope moves v exp(-4 s) per second, s the slope along
+    its heading; heading down a gentle slope it keeps its full speed."""
+    from wisar_msgs_py.terrain import Terrain
+    base = Terrain.flat(12000, 20)
+    xs, _ = base.cell_centres()
+    elev = np.broadcast_to(0.12 * xs[None, :], base.elevation_m.shape)
+    plane = Terrain(base.origin_xy, 20, elev, base.trees, base.obstacles)
+    ctx = context(small_scenario(uavs=1, ugvs=1), terrain=plane)
+    for goal, uphill in (((1500.0, 400.0), True), ((-1500.0, 400.0), False)):
+        ugv = UgvBehaviour(ctx.spec('ugv_1'), ctx)
+        ugv.step(Observation('ugv_1', 0, ctx.time_of(0)),
+                 [Command('ugv_1', 0, 'plan', plan=hold(ctx, (0.0, 0.0)))])
+        cmds = [Command('ugv_1', 0, 'intercept', uav='uav_1',
+                        sighting=Sighting(goal, (0.0, 0.0)))]
+        for k in range(1, 20):
+            rep = ugv.step(Observation('ugv_1', k, ctx.time_of(k)), cmds)
+            cmds = []
+            step = np.asarray(rep.next_position) - np.asarray(rep.position)
+            slope = 0.12 * step[0] / np.hypot(*step)
+            f = math.exp(-4.0 * slope) if uphill else 1.0
+            assert (slope > 0) == uphill
+            assert_allclose(np.hypot(*step), 5.0 * f * ctx.dt_s, rtol=1e-9)
+
+
 def test_ugv_search_mode_follows_its_plan_exactly():
     ctx = context(small_scenario(uavs=1, ugvs=1))
     plan = circle(ctx, 2000.0, 5.0)
@@ -228,6 +254,50 @@ def test_false_positive_both_resume_and_uav_still_ends_on_its_last_curve(false_p
     # ...whereas simply carrying on along the old plan would not have (it was late).
     k_res = ctx.step_of(res.events[types.index('replan')].t)
     assert k_res > ctx.step_of(res.events[types.index('detection')].t) + 5
+
+
+def test_resumed_sweep_restarts_at_the_percentile_left_with_equal_effort(false_positive):
+    """Section 4.2.3: after tracking a false target the UAV's whole remaining search is
+    re-planned: the new sweep starts on the curve of the percentile it left (that of its
+    plan position when it began tracking), advances the percentile in proportion to the
+    bearing (constant dP/dtheta, eq. 10) over the rest of its range, and ends on 100 % at
+    t_end.  Percentiles and bearings from the curves, not from the planner."""
+    ctx, _, paths, uav_plan = false_positive
+    curves = ctx.curves
+    uav = _uav_with_plan(ctx, uav_plan.trajectory)
+    world = World(ctx, target_paths=paths)
+    plan_xy = ctx.sample(uav_plan.trajectory)
+    pos_prev = pos = tuple(plan_xy[1])
+    cmds, k_track, k_resume = [], None, None
+    for k in range(1, 1000):
+        obs = world.observe(k, {'uav_1': pos_prev}, {'uav_1': pos})['uav_1']
+        rep = uav.step(obs, cmds)
+        cmds = []
+        if rep.new_detection and k_track is None:
+            cmds = [Command('uav_1', k, 'track', uav='uav_1', sighting=rep.sighting)]
+            k_track = k + 1  # the step at which the UAV leaves its plan
+        if k_track is not None and k == k_track + 40:
+            cmds = [Command('uav_1', k, 'resume')]
+            k_resume = k + 1
+        pos_prev, pos = pos, rep.next_position
+        if k_resume is not None and k > k_resume:
+            break
+    assert k_track is not None and uav.mode == 'search'
+    p_left = float(curves.percentile_of(plan_xy[k_track], ctx.time_of(k_track)))
+    new = uav.plan
+    assert new.t_start == ctx.time_of(k_resume)
+    # A straight transit to the curve it left, then the sweep.
+    xy, t = new.xy[1:], new.t[1:]
+    p = curves.percentile_of(xy, t)
+    th = np.unwrap(curves.bearing_of(xy))
+    assert abs(p[0] - p_left) < 0.01
+    assert_allclose(np.hypot(*(xy[0] - new.xy[0])) / (t[0] - new.t[0]), 50.0, rtol=1e-6)
+    rate = np.diff(p) / np.diff(th)
+    C = (p[-1] - p[0]) / (th[-1] - th[0])
+    assert_allclose(rate, C, rtol=0.05)
+    assert abs(p[-1] - 100.0) < 0.5 and abs(t[-1] - ctx.t_end_s) <= 0.01 * (t[-1] - t[0])
+    # It searches faster than the original plan did, having lost time: a larger C.
+    assert C > uav_plan.C * 1.001
 
 
 def test_false_positive_with_a_plan_rejoining_method(false_positive):

@@ -95,14 +95,14 @@ def test_world_stalled_for_5_s_changes_nothing(procs, tmp_path, ros_node, ros_ex
     t_stop = time.monotonic()
     obs.until(lambda: time.monotonic() > t_stop + 5, 10, 'five seconds')
     os.kill(pids['world'], signal.SIGCONT)
-    assert child.wait_exit(START_S + 60) == 0, child.describe()
+    assert obs.until_exit(child, START_S + 60) == 0, child.describe()
     s = teamproc.summary(out)
     assert s['status'] == 'completed' and s['lost'] == []
     assert [e['type'] for e in s['events']] == [e.type for e in ref]
     assert s['events'] == [e.to_dict() for e in ref]
     # the others saw the world go silent, said so, and went on when it came back
     for n in ('coordinator', 'uav_1'):
-        states = [st for t, st, _ in obs.history[n] if t > t_stop]
+        states = [st for t, st, _, _ in obs.history[n] if t > t_stop]
         assert 'world_silent' in states, (n, states)
         after = states[states.index('world_silent'):]
         assert {'running', 'done'} & set(after), (n, states)
@@ -128,10 +128,14 @@ def test_vehicle_stuck_in_a_computation_is_declared_stalled(procs, tmp_path, ros
     t_hang = time.monotonic()
     lost = obs.until(lambda: obs.event('agent_lost', vehicle='uav_2'), 60,
                      'uav_2 to be declared lost')
-    print(f'uav_2 declared lost {time.monotonic() - t_hang:.2f} s after its step hung')
+    t_lost = time.monotonic()
+    print(f'uav_2 declared lost {t_lost - t_hang:.2f} s after its step hung')
     assert lost['reason'] == 'stalled'
-    # it was beating all along: busy, never silent
-    assert any(st == 'running' for t, st, _ in obs.history['uav_2'] if t > t_hang + 3)
+    # it was beating all along, busy, long after a heartbeat timeout: never silent
+    obs.until(lambda: any(t > t_lost + 2 for t, *_ in obs.history['uav_2']), 30,
+              'uav_2 to beat on')
+    late = [b for t, _, _, b in obs.history['uav_2'] if t > t_hang + 2]
+    assert late and all(late), late
     replan = obs.until(lambda: obs.event('replan', reason='agent_lost'), 120, 'the re-plan')
     assert 'uav_2' not in replan['vehicles']
     t_lost = lost['t']
@@ -186,7 +190,7 @@ def test_stopped_vehicle_is_lost_then_rejoins(procs, tmp_path, ros_node, ros_exe
     # it steps again: its heartbeat's step goes past the rejoin
     k_back = round(back['t'] - 8000.0)
     obs.until(lambda: any(k is not None and k > k_back + 10
-                          for _, _, k in obs.history['uav_2']), 60, 'uav_2 to step again')
+                          for _, _, k, _ in obs.history['uav_2']), 60, 'uav_2 to step again')
     obs.until(lambda: obs.clock and obs.clock[-1] > back['t'] + 60 or not child.running(), 120,
               'the search to go on')
     assert child.running(), child.describe()
@@ -196,3 +200,131 @@ def test_stopped_vehicle_is_lost_then_rejoins(procs, tmp_path, ros_node, ros_exe
     child.signal_group(signal.SIGINT)
     assert child.wait_exit(15) == 130, child.describe()
     teamproc.assert_nothing_left(run_dir, pids)
+
+
+# ------------------------------------------------------------------------------- bad messages
+class _Garbage:
+    """Publishes malformed messages on every topic the team's nodes subscribe to: broken
+    JSON, NaN, vehicles outside the team, messages in another frame or with bad values,
+    and a clock that goes back.  Attachments are stamped with the current step, the worst
+    case: accepted, they would take the place of the real ones."""
+
+    def __init__(self, node, names):
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from nav_msgs.msg import Odometry, Path
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+        from wisar_msgs_py import topics as T
+        self.T, self.names = T, names
+        self.node = node
+        self.strings = [node.create_publisher(String, topic, qos.profile())
+                        for topic, qos in ((T.OBSERVATIONS, T.QOS_STEP),
+                                           (T.COMMANDS, T.QOS_STEP),
+                                           (T.REPORTS, T.QOS_REPORTS_SUB),
+                                           (T.EVENTS, T.QOS_EVENTS))]
+        self.odoms = [node.create_publisher(Odometry, T.vehicle_topic(n, topic),
+                                            T.QOS_STEP.profile())
+                      for n in names for topic in (T.DETECTIONS, T.TARGET, T.SIGHTINGS)]
+        self.paths = [node.create_publisher(Path, T.vehicle_topic(n, T.PLAN),
+                                            T.QOS_STEP.profile()) for n in names]
+        self.beats = [node.create_publisher(DiagnosticStatus, T.heartbeat_topic(n),
+                                            T.QOS_HEARTBEAT.profile())
+                      for n in names + ['coordinator', 'world']]
+        self.clock = node.create_publisher(Clock, T.CLOCK, T.QOS_CLOCK_PUB.profile())
+        self.sent = 0
+
+    def burst(self, t_s):
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+        from wisar_msgs_py import conversions as C
+        from wisar_msgs_py.mission import Sighting
+        from wisar_msgs_py.types import Trajectory
+        ns = C.stamp_ns(t_s)
+        texts = ['{"k": ', 'NaN', '[1, 2]',
+                 f'{{"type": "observations", "stamp_ns": {ns}, "k": 3, "t": NaN, "obs": {{}}}}',
+                 C.dumps({'type': 'observations', 'stamp_ns': ns, 'k': 3, 't': t_s,
+                          'obs': {'uav_99': {'n_odom': 0}}}),
+                 C.dumps({'type': 'commands', 'stamp_ns': ns, 'k': 3, 't': t_s, 'done': True,
+                          'lost': ['ugv_77'], 'commands': [], 'attach': {}}),
+                 C.dumps({'type': 'report', 'stamp_ns': ns, 'vehicle': 'uav_99', 'k': 3,
+                          't': t_s, 'position': [0, 0], 'next_position': [0, 0],
+                          'n_odom': 0}),
+                 '{"t": 8000, "type": "search_end", "vehicle": "uav_99"}',
+                 '{"t": 8000, "type": "teleport"}']
+        for pub in self.strings:
+            for text in texts:
+                pub.publish(String(data=text))
+        for pub in self.odoms:
+            for s, frame in ((Sighting((float('nan'), 0.0), (0.0, 0.0)), 'map'),
+                             (Sighting((1.0, 2.0), (0.0, float('inf'))), 'map'),
+                             (Sighting((1.0, 2.0), (0.0, 0.0)), 'odom')):
+                pub.publish(C.sighting_to_odometry(s, t_s, frame_id=frame))
+        for pub in self.paths:
+            bad = C.trajectory_to_path(Trajectory([t_s, t_s + 10], [[0, 0], [float('nan'), 1]]),
+                                       stamp_s=t_s)
+            pub.publish(bad)
+            other = C.trajectory_to_path(Trajectory([t_s, t_s + 10], [[0, 0], [5, 1]]),
+                                         stamp_s=t_s)
+            other.header.frame_id = 'odom'
+            pub.publish(other)
+        for pub, name in zip(self.beats, self.names + ['coordinator', 'world']):
+            pub.publish(DiagnosticStatus(name='uav_99', message='running',
+                                         values=[KeyValue(key='ready', value='true')]))
+            pub.publish(DiagnosticStatus(name=name, message='running',
+                                         values=[KeyValue(key='k', value='NaN')]))
+        self.clock.publish(Clock())  # time 0: far in the past
+        self.sent += 1
+
+
+def test_bad_messages_on_every_topic_are_dropped_and_change_nothing(procs, tmp_path, ros_node,
+                                                                   ros_executor):
+    ref = _engine_events(FIND_SEED)
+    obs = Observer(ros_node, ros_executor)
+    names = [f'uav_{i}' for i in range(1, 4)] + [f'ugv_{i}' for i in range(1, 11)]
+    junk = _Garbage(obs.node, names)
+    child, run_dir, out = _run(procs, tmp_path, '--seed', str(FIND_SEED))
+    obs.until(lambda: obs.clock or not child.running(), START_S, 'the first step')
+    next_burst = 0.0
+    while child.running():  # a burst on every topic twice a second, to the end of the search
+        if time.monotonic() >= next_burst:
+            junk.burst(obs.clock[-1])
+            next_burst = time.monotonic() + 0.5
+        ros_executor.spin_once(timeout_sec=0.05)
+    assert child.wait_exit(30) == 0, child.describe()
+    assert junk.sent >= 2
+    s = teamproc.summary(out)
+    assert s['status'] == 'completed' and s['reason'] == 'found'
+    assert set(s['exit_codes'].values()) == {0}, s['exit_codes']
+    assert s['events'] == [e.to_dict() for e in ref]  # nothing the garbage said counted
+    assert s['bad_events'] > 0
+    # every node dropped what reached it, with a throttled warning, and none crashed
+    for node in ['world', 'coordinator'] + names:
+        log = (run_dir / f'{node}.log').read_text()
+        assert 'dropped' in log, node
+        assert 'Traceback' not in log, (node, log[-2000:])
+        # throttled: at most one line per kind of bad message every 5 s
+        kinds = 8  # observation, commands, report, detection, plan, target, sighting, heartbeat
+        assert log.count('dropped') <= kinds * (s['wall_s'] / 5.0 + 1), node
+    teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))
+
+
+# ------------------------------------------------------------------------------- clues
+def test_clue_over_ros_gives_the_engines_event_log(procs, tmp_path):
+    """A scenario with a clue: the coordinator re-plans the team on the clue's curves at the
+    clue's step, over ROS exactly as in the headless engine."""
+    from importlib import resources
+    text = (resources.files('wisar_msgs_py') / 'data' / 'example1.yaml').read_text()
+    scenario = tmp_path / 'example1_clue.yaml'
+    scenario.write_text(text.rstrip('\n') + '\nclues:\n'
+                        '  - {t_s: 8040, position: [300, -500], age_s: 600}\n')
+    ref = _engine_events(FIND_SEED, str(scenario))
+    assert 'clue' in [e.type for e in ref], 'precondition: the clue comes before the end'
+    child, run_dir, out = _run(procs, tmp_path, '--scenario', str(scenario), '--seed',
+                               str(FIND_SEED))
+    assert child.wait_exit(START_S + 600) == 0, child.describe()
+    s = teamproc.summary(out)
+    assert s['status'] == 'completed'
+    assert s['events'] == [e.to_dict() for e in ref]
+    assert s['events'][-1]['reason'] == ('found' if ref[-2].type == 'found' else 'time_up')
+    teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))

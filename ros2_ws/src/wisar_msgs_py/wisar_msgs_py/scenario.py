@@ -20,7 +20,6 @@ frame's origin is then the LKP, every other position may be written ``[x, y]`` o
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import datetime
 import json
@@ -723,6 +722,26 @@ def scenario_names() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith('.yaml'))
 
 
+def scenario_text(name_or_path: str | Path) -> tuple[str, str, Path | None]:
+    """The YAML text of a shipped scenario (by name) or of a scenario file (by path):
+    ``(text, source, base_dir)``, ``base_dir`` the directory relative file names in it are
+    read from (the package's data folder for a shipped one)."""
+    s = str(name_or_path)
+    if s in scenario_names() and not Path(s).exists():
+        res = resources.files('wisar_msgs_py') / 'data' / f'{s}.yaml'
+        # the package's data folder, for relative paths
+        return res.read_text(), f'{s}.yaml', Path(str(res)).parent
+    p = Path(s)
+    if not p.is_file():
+        raise ScenarioError(f'{s}: no such scenario file (shipped scenarios: '
+                            f'{", ".join(scenario_names())})')
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f'{s}: cannot read: {exc.__class__.__name__}') from None
+    return text, str(p), p.parent
+
+
 def load_scenario(name_or_path: str | Path, settings=()) -> Scenario:
     """Load a shipped scenario by name, or a YAML file by path.
 
@@ -730,13 +749,21 @@ def load_scenario(name_or_path: str | Path, settings=()) -> Scenario:
     validated (:func:`set_key`), for example ``(('team.uavs.count', 2),)``; the scenario is
     then validated as a whole, and its messages name it ``<file> with team.uavs.count=2``.
     """
-    data, source, base = _read_document(name_or_path)
-    if settings:
-        data = copy.deepcopy(data)
-        for key, value in settings:
-            set_key(data, key, value, source)
-        source = f'{source} with ' + ' '.join(f'{k}={_show(v)}' for k, v in settings)
+    text, source, base = scenario_text(name_or_path)
+    if not settings:
+        return parse_scenario_text(text, source, base)
+    data = _load_yaml(text, source)
+    for key, value in settings:
+        set_key(data, key, value, source)
+    source = f'{source} with ' + ' '.join(f'{k}={_show(v)}' for k, v in settings)
     return parse_scenario(data, source, base)
+
+
+def parse_scenario_text(text: str, source: str = 'scenario',
+                        base_dir: Path | None = None) -> Scenario:
+    """A scenario from its YAML text (``source`` names it in messages; ``base_dir``: where
+    relative file names in it are read from)."""
+    return parse_scenario(_load_yaml(text, source), source, base_dir)
 
 
 #: A dotted scenario key: names separated by dots, each with optional list indices.
@@ -799,28 +826,6 @@ def _show(value: Any) -> str:
     if isinstance(value, str):
         return value
     return json.dumps(value, default=str, separators=(',', ':'))
-
-
-def _read_document(name_or_path: str | Path):
-    """The parsed YAML document of a scenario, its name for messages and its folder."""
-    s = str(name_or_path)
-    if s in scenario_names() and not Path(s).exists():
-        res = resources.files('wisar_msgs_py') / 'data' / f'{s}.yaml'
-        text = res.read_text()
-        source = f'{s}.yaml'
-        base = Path(str(res)).parent  # the package's data folder, for relative paths
-    else:
-        p = Path(s)
-        if not p.is_file():
-            raise ScenarioError(f'{s}: no such scenario file (shipped scenarios: '
-                                f'{", ".join(scenario_names())})')
-        try:
-            text = p.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f'{s}: cannot read: {exc.__class__.__name__}') from None
-        source = str(p)
-        base = p.parent
-    return _load_yaml(text, source), source, base
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

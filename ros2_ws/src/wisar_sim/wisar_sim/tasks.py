@@ -281,14 +281,16 @@ def plan_cache_dir():
 #: The packages a mission's outcome depends on, and the modules of them it does not
 #: (the tools that only schedule, tabulate or draw the missions).
 MISSION_PACKAGES = _CODE_PACKAGES + ('wisar_agents', 'wisar_sim')
-NOT_MISSIONS = _NOT_PLANNING + ('compare', 'sweep', 'replay', 'export', 'paper', 'pools')
+NOT_MISSIONS = _NOT_PLANNING + ('compare', 'sweep', 'replay', 'export', 'paper', 'pools',
+                                 'bag', 'record', 'web/')
 
 
 @functools.lru_cache(maxsize=4)
 def code_digest(packages: tuple = _CODE_PACKAGES, skip: tuple = _NOT_PLANNING) -> str:
     """Hash of every source file of ``packages`` (default: those the team planners live in)
-    but the modules whose names contain a word of ``skip`` (default: the ROS adapters,
-    command lines and plots, :data:`_NOT_PLANNING`), and of the numpy and scipy versions."""
+    but the modules whose paths in their package contain a word of ``skip`` (default: the ROS
+    adapters, command lines and plots, :data:`_NOT_PLANNING`), and of the numpy and scipy
+    versions."""
     import hashlib
     import importlib
     from pathlib import Path
@@ -296,7 +298,7 @@ def code_digest(packages: tuple = _CODE_PACKAGES, skip: tuple = _NOT_PLANNING) -
     for pkg in packages:
         root = Path(importlib.import_module(pkg).__file__).parent
         for f in sorted(root.rglob('*.py')):
-            if any(w in f.stem for w in skip):
+            if any(w in f.relative_to(root).with_suffix('').as_posix() for w in skip):
                 continue
             h.update(str(f.relative_to(root)).encode())
             h.update(f.read_bytes())

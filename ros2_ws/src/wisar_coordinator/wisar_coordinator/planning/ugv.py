@@ -507,7 +507,8 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
     tau = np.zeros(picks.size)
     for _ in range(5):
         px, py = ops.point(picks, t0 + tau, np.full(picks.size, o.curve_pct))
-        tau = g.time_to((x0, y0), np.stack([px, py], axis=-1))
+        reached = np.stack([px, py], axis=-1)  # the points whose travel times tau are
+        tau = g.time_to((x0, y0), reached)
         tau = np.where(np.isfinite(tau), tau, np.inf)
         if not np.isfinite(tau).any():
             break
@@ -518,6 +519,11 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
     k = int(np.argmin(tau))
     px, py = ops.point(picks[k:k + 1], np.array([t0 + tau[k]]), np.array([o.curve_pct]))
     goal = (float(px[0]), float(py[0]))
+    on_goal = True
+    if not np.isfinite(g.time_to((x0, y0), np.asarray([goal]))[0]):
+        # The curve has moved into an obstacle (or out of the window) by the arrival time:
+        # go to the point whose travel time was found, just inside the curve, instead.
+        goal, on_goal = (float(reached[k, 0]), float(reached[k, 1])), False
     xy, dt = g.path((x0, y0), goal)
     scale = (float(tau[k]) / dt[-1]) if dt[-1] > 0 else 1.0
     t_hit = t0 + float(tau[k])
@@ -530,7 +536,7 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
         tr = Trajectory(t0 + dt * scale, xy)
         ln.add(o.t_end_s, tr.position_at(o.t_end_s), False)
     else:
-        ln.add(t_hit, goal, True)
+        ln.add(t_hit, goal, on_goal)
     ln.detours.append((float(t0), float(min(t_hit, o.t_end_s))))
     return True
 
@@ -561,6 +567,11 @@ class CurveSelection:
     slots: dict
     plans: dict = field(default_factory=dict)
     metrics: list = field(default_factory=list)
+
+
+#: The cost of a join bearing a UGV cannot reach in time, in the slot assignment (s): larger
+#: than any real approach, so slots that can be reached are always preferred.
+UNREACHABLE_S = 1e9
 
 
 def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=None,
@@ -605,6 +616,9 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
             bear = (off + TWO_PI * np.arange(n) / n) % TWO_PI
             cost = np.array([[np.interp(b, np.append(th, TWO_PI), np.append(T[i, j], T[i, j, 0]))
                               for b in bear] for i in members])
+            # A join bearing a UGV cannot reach before the end (inf) is not forbidden, only
+            # as bad as can be: every UGV of the curve must get a slot.
+            cost = np.where(np.isfinite(cost), cost, UNREACHABLE_S)
             a = min_time_assignment(cost)
             total = a.total
             if best is None or total < best[0] - 1e-6:
@@ -624,6 +638,22 @@ def counts_for(curves, n_ugvs, curves_pct, t_mid_s):
     keep = counts > 0
     return (tuple(float(p) for p in np.asarray(curves_pct)[keep]),
             tuple(int(c) for c in counts[keep]))
+
+
+#: Rides planned and scored together when :func:`select_curves` compares its candidates.
+SELECT_BATCH_LANES = 256
+
+
+def eq15_choice(rows, weights=(0.5, 0.5)) -> int:
+    """Eq. 15 over candidate curve counts: sets ``row['B'] = w_T (0.5 T + 0.5 E) + w_S S``
+    on every row (dicts with the raw metrics ``T``, ``E``, ``S`` and the count ``n``), each
+    metric divided by its largest value over the rows, and returns the index of the row of
+    least ``B`` (the smaller ``n`` on ties)."""
+    w_T, w_S = weights
+    mx = {key: max(max(r[key] for r in rows), 1e-12) for key in ('T', 'E', 'S')}
+    for r in rows:
+        r['B'] = w_T * (0.5 * r['T'] / mx['T'] + 0.5 * r['E'] / mx['E']) + w_S * r['S'] / mx['S']
+    return min(range(len(rows)), key=lambda i: (rows[i]['B'], rows[i]['n']))
 
 
 def select_curves(curves, terrain, ugvs, t0_s: float, t_end_s: float, evalset, *,
@@ -650,50 +680,50 @@ def select_curves(curves, terrain, ugvs, t0_s: float, t_end_s: float, evalset, *
     n_max = min(n_g, max_curves or n_g)
     t_mid = 0.5 * (t0_s + t_end_s)
     cands = []
-    problems = []
     for n in range(1, n_max + 1):
         pcts, counts = counts_for(curves, n_g, mid_quantiles(n), t_mid)
         if any(pcts == c[1] for c in cands):
             continue
         slots, _ = assign_slots(curves, terrain, ugvs, t0_s, pcts, counts, grids=grids)
-        first = len(problems)
-        for u in ugvs:
-            p, b = slots[u.name]
-            problems.append((u.start, t0_s, UgvCurveOptions(
-                speed_mps=u.speed_mps, radius_m=u.radius_m, curve_pct=p, t_end_s=t_end_s,
-                join_bearing_rad=b, step_s=step_s)))
-        cands.append((n, pcts, counts, slots, first))
-    plans = plan_ugv_curves(curves, terrain, problems, grids=grids)
-    trajs = [r.trajectory for r in plans]
-    radii = [o.radius_m for _, _, o in problems]
-    k = evalset.detections(trajs, radii, np.zeros(len(trajs), bool))
+        cands.append((n, pcts, counts, slots))
     ts = evalset.times
     sub = slice(None, None, max(1, int(round(60.0 / max(ts[1] - ts[0], 1e-9)))))
-    pos = sample_trajectories(trajs, ts[sub])  # (lanes, S', 2)
     sxy = evalset.xy[:400, sub]  # (N', S', 2): E_n is a mean, a subset of samples serves
     speeds = np.array([u.speed_mps for u in ugvs])
-    rows = []
     D = t_end_s - t0_s
-    for n, pcts, counts, slots, first in cands:
-        cols = np.arange(first, first + n_g)
-        kk = k[:, cols]
-        hit = kk >= 0
-        kmin = np.where(hit, kk, np.iinfo(np.int64).max).min(axis=1)
-        found = hit.any(axis=1)
-        t_det = np.where(found, ts[np.minimum(kmin, ts.size - 1)], t_end_s)
-        T = float(np.mean((t_det - t0_s) / D))
-        pc = pos[cols]  # (G, S', 2)
-        d = np.hypot(sxy[:, None, :, 0] - pc[None, :, :, 0],
-                     sxy[:, None, :, 1] - pc[None, :, :, 1]) / speeds[None, :, None]
-        E = float(np.mean(d.min(axis=1)))
-        S = 1.0 - float(found.mean())
-        rows.append(dict(n=n, curves_pct=pcts, per_curve=counts, T=T, E=E, S=S,
-                         pod=float(found.mean())))
-    w_T, w_S = weights
-    mx = {key: max(max(r[key] for r in rows), 1e-12) for key in ('T', 'E', 'S')}
-    for r in rows:
-        r['B'] = w_T * (0.5 * r['T'] / mx['T'] + 0.5 * r['E'] / mx['E']) + w_S * r['S'] / mx['S']
-    best = min(range(len(rows)), key=lambda i: (rows[i]['B'], rows[i]['n']))
-    n, pcts, counts, slots, first = cands[best]
-    chosen = {u.name: plans[first + i] for i, u in enumerate(ugvs)}
+    rows, plans_of = [], []
+    # Candidates are planned and scored in batches of about SELECT_BATCH_LANES rides (one
+    # per UGV and candidate): the rides are vectorised within a batch, and the memory of the
+    # detection check stays bounded however many UGVs (and so candidates) there are.
+    per_batch = max(1, SELECT_BATCH_LANES // n_g)
+    for b0 in range(0, len(cands), per_batch):
+        batch = cands[b0:b0 + per_batch]
+        problems = [(u.start, t0_s, UgvCurveOptions(
+            speed_mps=u.speed_mps, radius_m=u.radius_m, curve_pct=slots[u.name][0],
+            t_end_s=t_end_s, join_bearing_rad=slots[u.name][1], step_s=step_s))
+            for _, _, _, slots in batch for u in ugvs]
+        plans = plan_ugv_curves(curves, terrain, problems, grids=grids)
+        trajs = [r.trajectory for r in plans]
+        radii = [o.radius_m for _, _, o in problems]
+        k = evalset.detections(trajs, radii, np.zeros(len(trajs), bool))
+        pos = sample_trajectories(trajs, ts[sub])  # (lanes, S', 2)
+        for i, (n, pcts, counts, slots) in enumerate(batch):
+            cols = np.arange(i * n_g, (i + 1) * n_g)
+            kk = k[:, cols]
+            hit = kk >= 0
+            kmin = np.where(hit, kk, np.iinfo(np.int64).max).min(axis=1)
+            found = hit.any(axis=1)
+            t_det = np.where(found, ts[np.minimum(kmin, ts.size - 1)], t_end_s)
+            T = float(np.mean((t_det - t0_s) / D))
+            pc = pos[cols]  # (G, S', 2)
+            d = np.hypot(sxy[:, None, :, 0] - pc[None, :, :, 0],
+                         sxy[:, None, :, 1] - pc[None, :, :, 1]) / speeds[None, :, None]
+            E = float(np.mean(d.min(axis=1)))
+            S = 1.0 - float(found.mean())
+            rows.append(dict(n=n, curves_pct=pcts, per_curve=counts, T=T, E=E, S=S,
+                             pod=float(found.mean())))
+            plans_of.append(plans[i * n_g:(i + 1) * n_g])
+    best = eq15_choice(rows, weights)
+    n, pcts, counts, slots = cands[best]
+    chosen = {u.name: plans_of[best][i] for i, u in enumerate(ugvs)}
     return CurveSelection(pcts, counts, slots, chosen, rows)
