@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import json
 import math
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -740,9 +742,21 @@ def scenario_text(name_or_path: str | Path) -> tuple[str, str, Path | None]:
     return text, str(p), p.parent
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a shipped scenario by name, or a YAML file by path."""
-    return parse_scenario_text(*scenario_text(name_or_path))
+def load_scenario(name_or_path: str | Path, settings=()) -> Scenario:
+    """Load a shipped scenario by name, or a YAML file by path.
+
+    ``settings``: ``(dotted key, value)`` pairs set in the YAML document before it is
+    validated (:func:`set_key`), for example ``(('team.uavs.count', 2),)``; the scenario is
+    then validated as a whole, and its messages name it ``<file> with team.uavs.count=2``.
+    """
+    text, source, base = scenario_text(name_or_path)
+    if not settings:
+        return parse_scenario_text(text, source, base)
+    data = _load_yaml(text, source)
+    for key, value in settings:
+        set_key(data, key, value, source)
+    source = f'{source} with ' + ' '.join(f'{k}={_show(v)}' for k, v in settings)
+    return parse_scenario(data, source, base)
 
 
 def parse_scenario_text(text: str, source: str = 'scenario',
@@ -750,6 +764,68 @@ def parse_scenario_text(text: str, source: str = 'scenario',
     """A scenario from its YAML text (``source`` names it in messages; ``base_dir``: where
     relative file names in it are read from)."""
     return parse_scenario(_load_yaml(text, source), source, base_dir)
+
+
+#: A dotted scenario key: names separated by dots, each with optional list indices.
+_KEY_PART = re.compile(r'([A-Za-z_][A-Za-z0-9_]*)((?:\[[0-9]+\])*)\Z')
+
+
+def split_key(key: str) -> list:
+    """``'team.uavs.vehicles[1].speed_mps'`` -> ``['team', 'uavs', 'vehicles', 1,
+    'speed_mps']``; :class:`ScenarioError` for a malformed key."""
+    parts: list = []
+    for part in str(key).split('.'):
+        m = _KEY_PART.match(part)
+        if m is None:
+            raise ScenarioError(f'{key}: not a dotted scenario key (like team.uavs.count or '
+                                f'team.uavs.vehicles[0].speed_mps)')
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in re.findall(r'[0-9]+', m.group(2)))
+    return parts
+
+
+def set_key(data: Any, key: str, value: Any, source: str = 'scenario') -> None:
+    """Set the dotted ``key`` of a parsed YAML scenario document to ``value``, in place.
+
+    Missing mappings on the way are created (``curves.samples`` in a file without
+    ``curves``); a list item must exist.  Whether the key is one the format knows, and the
+    value a valid one, is for :func:`parse_scenario` to say afterwards."""
+    try:
+        parts = split_key(key)
+    except ScenarioError as exc:
+        raise ScenarioError(f'{source}: {exc}') from None
+    cur = data
+    for i, part in enumerate(parts):
+        where = _key_text(parts[:i]) or 'top level'
+        last = i == len(parts) - 1
+        if isinstance(part, int):
+            if not isinstance(cur, list):
+                raise ScenarioError(f'{source}: {key}: {where} is {_tname(cur)}, not a list')
+            if part >= len(cur):
+                raise ScenarioError(f'{source}: {key}: {where} has {len(cur)} items, no '
+                                    f'item [{part}]')
+        elif not isinstance(cur, dict):
+            raise ScenarioError(f'{source}: {key}: {where} is {_tname(cur)}, not a mapping')
+        if last:
+            cur[part] = value
+        else:
+            if isinstance(part, str) and cur.get(part) is None:
+                cur[part] = [] if isinstance(parts[i + 1], int) else {}
+            cur = cur[part]
+
+
+def _key_text(parts) -> str:
+    out = ''
+    for p in parts:
+        out += f'[{p}]' if isinstance(p, int) else (f'.{p}' if out else p)
+    return out
+
+
+def _show(value: Any) -> str:
+    """A setting's value as written on a command line."""
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, default=str, separators=(',', ':'))
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
