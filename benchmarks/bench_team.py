@@ -3,6 +3,7 @@ where the time goes.
 
     .venv/bin/python benchmarks/bench_team.py [--scenario example1] [--seed 1] [--runs 1]
                                               [--realtime-factor X] [--profile]
+                                              [--vehicles-per-process K]
 
 The default mission seed, 1, gives an example1 search that runs its full 3000 s (nothing is
 found), the case the speed requirement is about.  Each run starts the whole team (world, coordinator, one process per vehicle) on a private
@@ -78,6 +79,8 @@ def run_once(args, run_dir: Path, profile_dir: Path | None):
         cmd += ['--seed', str(args.seed)]
     if args.realtime_factor:
         cmd += ['--realtime-factor', str(args.realtime_factor)]
+    if args.vehicles_per_process:
+        cmd += ['--vehicles-per-process', str(args.vehicles_per_process)]
     try:
         out = subprocess.run(cmd, env=env, capture_output=True, text=True)
     finally:
@@ -130,7 +133,7 @@ def report(s, run_dir: Path):
 
 def print_profiles(profile_dir: Path):
     import pstats
-    for name in ('world', 'coordinator', 'ugv_1'):
+    for name in ('world', 'coordinator', 'ugv_1', 'vehicles_1'):
         p = profile_dir / f'{name}.prof'
         if p.is_file():
             print(f'--- {name}: top functions by own time')
@@ -144,6 +147,8 @@ def main(argv=None) -> int:
     ap.add_argument('--runs', type=int, default=1)
     ap.add_argument('--realtime-factor', type=float, default=None)
     ap.add_argument('--profile', action='store_true')
+    ap.add_argument('--vehicles-per-process', type=int, default=None, metavar='K',
+                    help="run_team.sh's option (default: its own choice for the team size)")
     args = ap.parse_args(argv)
     print(f'{platform.node()}: {os.cpu_count()} CPUs, Python {platform.python_version()}, '
           f'load average {os.getloadavg()[0]:.1f} at the start')
