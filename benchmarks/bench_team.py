@@ -102,6 +102,15 @@ def report(s, run_dir: Path):
           f'({s["realtime_factor"]:.1f}x real time), search loop {s["loop_wall_s"]:.1f} s '
           f'({s["loop_realtime_factor"]:.1f}x); start-up and shut-down '
           f'{s["wall_s"] - s["loop_wall_s"]:.1f} s')
+    stops = s.get('stop_s') or {}
+    rss = {k: v for k, v in (s.get('max_rss_mb') or {}).items() if v}
+    print(f'  {s.get("processes")} processes; start-up (supervisor start to first /clock) '
+          f'{s.get("startup_s")} s, of which team plan {s.get("plan_s")} s; stop: slowest '
+          f'process {max(stops.values(), default=0):.2f} s, signals '
+          f'{sorted(set((s.get("stopped_with") or {}).values()) or ["none needed"])}')
+    if rss:
+        print(f'  peak memory: {sum(rss.values()) / 1024:.2f} GiB summed over the processes, '
+              f'largest {max(rss, key=rss.get)} {max(rss.values()):.0f} MB')
     rows = []
     for name, cpu in s['cpu_s'].items():
         split = node_split(run_dir / f'{name}.log')

@@ -151,6 +151,13 @@ def run(module_procs, browser, tmp_path_factory):
         pg.wait_for_selector('#map[data-curves="10"]', timeout=START_S * 1000)
         shown = {'vehicles': page.attrs('[data-vehicle]', 'data-vehicle'),
                  'curves': int(pg.get_attribute('#map', 'data-curves'))}
+        # the terrain image comes while the team runs (the world's latched grids)
+        from playwright.sync_api import TimeoutError as PageTimeout
+        try:
+            pg.wait_for_selector('#map[data-terrain="shown"]', timeout=60000)
+        except PageTimeout:
+            pass
+        shown['terrain_while_running'] = pg.get_attribute('#map', 'data-terrain')
         pg.wait_for_selector('[data-event="found"]', timeout=START_S * 1000)
         shown['found_shown_at'] = time.time()
         shown['sim_time'] = pg.inner_text('#sim-time')
@@ -218,6 +225,7 @@ def test_live_map_shows_the_team_the_curves_and_the_find(run):
     names = [f'uav_{i}' for i in range(1, 4)] + [f'ugv_{i}' for i in range(1, 11)]
     assert s['vehicles'] == names
     assert s['curves'] == 10  # 10 ... 100 %, the 0 % one being the LKP
+    assert s['terrain_while_running'] == 'shown', (run['logs'] / 'web.log').read_text()
     assert s['terrain'] == 'shown'
     assert s['events'] == [e['type'] for e in run['summary']['events']]
     assert s['sim_time'] == '8160 s'
@@ -282,8 +290,11 @@ def test_poses_decode_to_the_published_values_at_simulated_log_times(run, bag_co
         np.testing.assert_allclose(xy, ref['vehicles'][i], atol=1e-6)
         assert {m.header.frame_id for _, m in got} == {'map'}
         log = np.array([t for t, _ in got]) * 1e-9
-        # logged when the recorder had the step's /clock (or the next one's)
-        assert np.all(log >= stamps) and np.all(log <= stamps + 2 * ctx.dt_s)
+        # logged when the recorder had the step's /clock or the next one's; a pose can
+        # overtake its step's /clock on the way (other writer, other path), never the one
+        # before: the world's next /clock waits for the step's reports
+        assert np.all(log >= stamps - ctx.dt_s) and np.all(log <= stamps + 2 * ctx.dt_s)
+        assert np.mean(log >= stamps) > 0.5  # mostly after it
     clock = msgs['/clock']
     for t, m in clock:  # /clock is logged at its own time
         assert t == m.clock.sec * 10**9 + m.clock.nanosec

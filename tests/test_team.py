@@ -78,6 +78,11 @@ def test_example1_finds_what_the_headless_engine_finds(procs, tmp_path):
     assert [e['type'] for e in s['events']] == [e.type for e in ref.events]
     assert s['events'][-1]['type'] == 'search_end' and s['reason'] == 'found'
     assert s['status'] == 'completed' and s['failure'] is None
+    # the process accounting: 15 processes, each with its CPU time and peak memory
+    assert s['processes'] == 15 == len(s['cpu_s']) == len(s['max_rss_mb'])
+    assert all(50 < mb < 4000 for mb in s['max_rss_mb'].values()), s['max_rss_mb']
+    assert 0 < s['startup_s'] < s['wall_s'] and s['plan_s'] >= 0
+    assert set(s['stop_s']) == set(s['cpu_s'])
     assert 'found at' in child.stdout()
     teamproc.assert_nothing_left(run_dir, teamproc.pids(run_dir))
 

@@ -158,11 +158,13 @@ class CoordinatorNode(TeamNode):
         # the world's readiness too: the initial batch must not go out before the world's
         # subscription has matched it (a volatile reader misses what came before its match)
         self.subscribe_heartbeat(T.WORLD_NODE, self._on_world_heartbeat)
-        # and the recorder's, when there is one: the initial batch must be in the bag too
+        # and the recorder's and the live map's, when there are: the initial batch must be
+        # in the bag too, and on the map
         self._awaited = set(self.names) | {T.WORLD_NODE}
-        if s.recorder:
-            self.subscribe_heartbeat(s.recorder, self._on_recorder_heartbeat)
-            self._awaited.add(s.recorder)
+        for watcher in (s.recorder, s.map):
+            if watcher:
+                self.subscribe_heartbeat(watcher, self._on_recorder_heartbeat)
+                self._awaited.add(watcher)
         # The team plan last, every endpoint made: discovery and the peers' ready handshake
         # go on (in the middleware's threads) while it is computed, and the heartbeat says
         # busy meanwhile.

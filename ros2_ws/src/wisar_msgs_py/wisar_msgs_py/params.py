@@ -23,7 +23,7 @@ import yaml
 
 from wisar_msgs_py.scenario import Scenario, load_scenario
 from wisar_msgs_py.topics import (COORDINATOR_NODE, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S,
-                                  RECORDER_NODE, STEP_TIMEOUT_S, WORLD_NODE, is_vehicle_name,
+                                  MAP_NODE, RECORDER_NODE, STEP_TIMEOUT_S, WORLD_NODE, is_vehicle_name,
                                   vehicle_namespace)
 
 ROLES = ('world', 'coordinator', 'uav', 'ugv', 'recorder')
@@ -88,6 +88,12 @@ PARAMETERS = (
               'and the world and the coordinator wait for the recorder\'s ready heartbeat '
               'before they start, so that the recording misses nothing.',
               roles=TEAM_ROLES),
+    ParamSpec('map', str, '',
+              'Name of the run\'s live map node (empty: none).  With one, the world and the '
+              'coordinator wait for its ready heartbeat (it has the start-up data: the curves '
+              'and the terrain) before the search starts, so that the map shows the run from '
+              'its first step.',
+              roles=('world', 'coordinator')),
     ParamSpec('bag_dir', str, '',
               'Directory of the rosbag2 bag to write (it must not exist yet).',
               roles=('recorder',)),
@@ -117,6 +123,7 @@ class NodeSettings:
     failsafe_hold_s: float = 10.0
     markers_period_s: float = 60.0
     recorder: str = ''
+    map: str = ''
     bag_dir: str = ''
 
     def __post_init__(self):
@@ -132,6 +139,8 @@ class NodeSettings:
             raise ValueError('scenario: must not be empty')
         if self.role == 'recorder' and not self.bag_dir:
             raise ValueError('bag_dir: must name the directory of the bag to write')
+        if self.map and self.map != MAP_NODE:
+            raise ValueError(f'map: must be {MAP_NODE!r} or empty, got {self.map!r}')
         if self.recorder and self.recorder != RECORDER_NODE:
             raise ValueError(f'recorder: must be {RECORDER_NODE!r} or empty, got '
                              f'{self.recorder!r}')

@@ -27,6 +27,7 @@ WORLD_NODE = 'world'
 COORDINATOR_NODE = 'coordinator'
 #: The recorder of a run (``run_team.sh --record``): heartbeat ``/recorder/heartbeat``.
 RECORDER_NODE = 'recorder'
+MAP_NODE = 'wisar_map'  # the live map's bridge node (run_team.sh --web)
 #: Namespace of the coordinator's own topics (its heartbeat).
 COORDINATOR_NS = '/coordinator'
 
@@ -52,6 +53,7 @@ ISO_CURVES = '/search/iso_curves'  # visualization_msgs/MarkerArray
 COORDINATOR_HEARTBEAT = COORDINATOR_NS + '/heartbeat'
 WORLD_HEARTBEAT = '/world/heartbeat'
 RECORDER_HEARTBEAT = '/' + RECORDER_NODE + '/heartbeat'
+MAP_HEARTBEAT = '/' + MAP_NODE + '/heartbeat'
 
 # ------------------------------------------------------------------------------- vehicle topics
 # Relative names, resolved in the vehicle's namespace.
@@ -98,6 +100,8 @@ def heartbeat_topic(name: str) -> str:
         return WORLD_HEARTBEAT
     if name == RECORDER_NODE:
         return RECORDER_HEARTBEAT
+    if name == MAP_NODE:
+        return MAP_HEARTBEAT
     return vehicle_topic(name, HEARTBEAT)
 
 

@@ -45,6 +45,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from wisar_msgs_py import topics as T
 from wisar_msgs_py.params import NodeSettings, write_params_file
 from wisar_msgs_py.scenario import ScenarioError, load_scenario
 from wisar_msgs_py.terrain import TerrainError
@@ -165,6 +166,7 @@ class Child:
         self.pid = self.popen.pid
         self.returncode: int | None = None
         self.cpu_s: float | None = None
+        self.max_rss_mb: float | None = None
         self.started = time.monotonic()
 
     def reap(self, block: bool = False) -> bool:
@@ -184,6 +186,7 @@ class Child:
         self.returncode = os.waitstatus_to_exitcode(status)
         self.popen.returncode = self.returncode  # keep Popen from waiting again
         self.cpu_s = usage.ru_utime + usage.ru_stime
+        self.max_rss_mb = usage.ru_maxrss / 1024.0  # kilobytes on Linux
         return True
 
     def signal_group(self, signum) -> None:
@@ -375,9 +378,12 @@ class Supervisor:
         if self.args.record is not None:
             common['recorder'] = 'recorder'
         out = {}
+        watched = dict(map=T.MAP_NODE) if self.args.web is not None else {}
         specs = [('world', '', dict(realtime_factor=rtf,
-                                    startup_timeout_s=float(self.args.startup_timeout_s))),
+                                    startup_timeout_s=float(self.args.startup_timeout_s),
+                                    **watched)),
                  ('coordinator', '', dict(startup_timeout_s=float(self.args.startup_timeout_s),
+                                          **watched,
                                           **({} if self.args.step_timeout_s is None else
                                              {'step_timeout_s': self.args.step_timeout_s})))]
         specs += [(v.kind, v.name, {}) for v in self.ctx.vehicles]
@@ -419,11 +425,17 @@ class Supervisor:
         if self.args.web is not None:
             argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
                                          '--scenario', params['world'][0].scenario]
+            terrain = self.run_dir / 'context' / 'terrain.npz'
+            if terrain.is_file():  # drawn at once (the world's latched grids come later)
+                argv += ['--terrain', str(terrain)]
             self.children.append(Child('web', argv, self.run_dir / 'web.log', env))
         # every node by its name (vehicles of a container: the container's pid), and the
         # processes by theirs
         self.node_pid.update({c.name: c.pid for c in self.children})
-        (self.run_dir / 'pids.json').write_text(json.dumps(self.node_pid, indent=1))
+        # written whole, then renamed: a reader (a monitor, a test) never sees half of it
+        tmp = self.run_dir / 'pids.json.tmp'
+        tmp.write_text(json.dumps(self.node_pid, indent=1))
+        os.replace(tmp, self.run_dir / 'pids.json')
 
     # ------------------------------------------------------------------ watch
     def _observer(self, context):
@@ -611,6 +623,8 @@ class Supervisor:
             'lost': lost,
             'cpu_s': {c.name: (round(c.cpu_s, 3) if c.cpu_s is not None else None)
                       for c in self.children},
+            'max_rss_mb': {c.name: (round(c.max_rss_mb, 1) if c.max_rss_mb is not None
+                                    else None) for c in self.children},
             'exit_codes': {c.name: c.returncode for c in self.children},
             'stopped_with': dict(self.stopped_with),
             'stop_s': dict(self.stop_s),

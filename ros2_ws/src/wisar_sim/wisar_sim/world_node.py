@@ -98,8 +98,8 @@ class WorldNode(TeamNode):
         self._coord_lost_list: set[str] = set()  # the lost list of the last batch
         for n in self.names + [T.COORDINATOR_NODE]:
             self.subscribe_heartbeat(n, self._on_heartbeat)
-        if s.recorder:  # awaited at the start, not watched (the search does not need it)
-            self.subscribe_heartbeat(s.recorder, self._on_recorder_heartbeat)
+        for watcher in self._watchers():  # awaited at the start, not watched (the search
+            self.subscribe_heartbeat(watcher, self._on_recorder_heartbeat)  # does not need them)
 
         self._publish_terrain()
         if ctx.scenario.geo is not None:  # the map frame on the earth, latched
@@ -132,6 +132,10 @@ class WorldNode(TeamNode):
         watch = self.watch if name == T.COORDINATOR_NODE else self.vehicle_watch
         if watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
+
+    def _watchers(self) -> list[str]:
+        """The recorder and the live map of the run, when it has them."""
+        return [n for n in (self.settings.recorder, self.settings.map) if n]
 
     def _on_recorder_heartbeat(self, name, info):
         if info['ready']:
@@ -170,9 +174,7 @@ class WorldNode(TeamNode):
     def _maybe_start(self):
         if self.search_done:
             return
-        everyone = set(self.names) | {T.COORDINATOR_NODE}
-        if self.settings.recorder:
-            everyone.add(self.settings.recorder)
+        everyone = set(self.names) | {T.COORDINATOR_NODE} | set(self._watchers())
         waited = time.monotonic() - self._t_created
         # late: the timeout has passed and no missing peer is still working (a coordinator
         # computing a large team's plan beats, busy: it is slow, not gone)

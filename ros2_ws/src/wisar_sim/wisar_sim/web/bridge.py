@@ -6,20 +6,31 @@ the latched ones a latecomer needs (events, plans, curves, terrain), best effort
 streams (a display's QoS: no acknowledgements for the team's writers to wait on): the
 latest sample only for poses, targets and ``/clock``, which it samples, a deep queue for the
 reports (the modes), sightings and aims.
+It beats a heartbeat (``/wisar_map/heartbeat``, the team's format), ready once its
+subscriptions to the world's ``/clock`` and the coordinator's events and curves have matched
+their publishers: a run
+started with ``run_team.sh --web`` waits for that before its first step (parameter ``map``
+of the world and the coordinator).
 Every :data:`POLL_PERIOD_S` of wall time it takes what has arrived
 (:class:`~wisar_msgs_py.node_common.PolledGroup`, one executor turn for all of it) and hands
 it to :meth:`MapState.ingest`; every :data:`DISCOVER_PERIOD_S` it looks for vehicles it does
-not know yet (``/<vehicle>/pose`` in the graph), so that it can join a running team.
+not know yet (``/<vehicle>/pose`` in the graph), so that it can join a running team, and
+re-subscribes to a terrain grid (latched, published once when the world starts) whose
+publisher it has seen for :data:`LATCHED_PATIENCE_S` without its message arriving (a new
+reader gets the latched sample again).
 """
 
 from __future__ import annotations
 
 import re
+import time
 
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 
+from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
 from wisar_msgs_py.node_common import PolledGroup, take_messages
 from wisar_msgs_py.ros2cli import load_message_class
@@ -27,7 +38,9 @@ from wisar_sim.web.state import map_topics
 
 POLL_PERIOD_S = 0.1
 DISCOVER_PERIOD_S = 2.0
-NODE_NAME = 'wisar_map'
+#: Wall seconds a latched topic may have a publisher without its message arriving.
+LATCHED_PATIENCE_S = 6.0
+NODE_NAME = T.MAP_NODE
 
 _POSE_TOPIC = re.compile(r'^/((?:uav|ugv)_[1-9][0-9]*)/pose$')
 #: Sampled streams: the latest sample is all the map needs.
@@ -35,6 +48,10 @@ _SAMPLED = T.QosSpec(1, reliable=False)
 #: Streams whose every sample the map uses, deeper than any burst between two polls.
 _DEEP = {T.REPORTS: T.QosSpec(1000, reliable=False), T.EVENTS: T.QOS_EVENTS}
 _STREAM = T.QosSpec(100, reliable=False)
+#: The map is ready (its heartbeat) once these subscriptions have matched a publisher.
+_AWAITED = (T.CLOCK, T.EVENTS, T.ISO_CURVES)
+#: Latched topics published once, at the world's start: their message is due at once.
+_ONCE = (T.OBSTACLES, T.TREE_COVER, T.ELEVATION)
 
 
 class BridgeNode(Node):
@@ -48,6 +65,8 @@ class BridgeNode(Node):
         self._group = PolledGroup()
         self._subs: list = []
         self._topics: set[str] = set()
+        self._latched_waiting: dict[str, float | None] = {}  # topic -> since when (steady)
+        self.resubscribed: dict[str, int] = {}
         self._qos = {s.name: s for s in T.team_topics(())}
         self._subscribe(map_topics(()))
         for v in vehicles:
@@ -55,6 +74,22 @@ class BridgeNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(POLL_PERIOD_S, self.poll, clock=steady)
         self.create_timer(DISCOVER_PERIOD_S, self.discover, clock=steady)
+        self._hb_pub = self.create_publisher(
+            DiagnosticStatus, T.MAP_HEARTBEAT, T.QOS_HEARTBEAT.profile(),
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+        self.create_timer(T.HEARTBEAT_PERIOD_S, self.beat, clock=steady)
+
+    def ready(self) -> bool:
+        """Whether the map is connected to the team: its subscriptions to the world's
+        ``/clock`` and the coordinator's events and curves have matched their publishers
+        (what is published from then on reaches it; the latched history too)."""
+        subs = dict(self._subs)
+        return all(t in subs and subs[t].get_publisher_count() >= 1 for t in _AWAITED)
+
+    def beat(self) -> None:
+        ready = self.ready()
+        self._hb_pub.publish(C.heartbeat(T.MAP_NODE, 'ready' if ready else 'starting',
+                                         ready=ready))
 
     def _spec(self, topic):
         spec = self._qos.get(topic)
@@ -74,14 +109,41 @@ class BridgeNode(Node):
                 qos = _SAMPLED
             elif spec.qos.latched:
                 qos = spec.qos
+                if topic in _ONCE:
+                    self._latched_waiting[topic] = None
             else:
                 qos = _STREAM
-            sub = self.create_subscription(
-                load_message_class(spec.type), topic, lambda m: None, qos.profile(),
-                callback_group=self._group,
-                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-            self._subs.append((topic, sub))
+            self._subs.append((topic, self._make_sub(topic, spec.type, qos)))
             self._topics.add(topic)
+
+    def _make_sub(self, topic, type_name, qos):
+        return self.create_subscription(
+            load_message_class(type_name), topic, lambda m: None, qos.profile(),
+            callback_group=self._group,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+
+    def _check_latched(self) -> None:
+        """Re-subscribe to the terrain grids whose message has not come although their
+        publisher has been matched for :data:`LATCHED_PATIENCE_S`."""
+        now = time.monotonic()
+        for i, (topic, sub) in enumerate(self._subs):
+            if topic not in self._latched_waiting:
+                continue
+            if sub.get_publisher_count() < 1:
+                self._latched_waiting[topic] = None
+                continue
+            since = self._latched_waiting[topic]
+            if since is None:
+                self._latched_waiting[topic] = now
+            elif now - since >= LATCHED_PATIENCE_S:
+                self.destroy_subscription(sub)
+                spec = self._spec(topic)
+                self._subs[i] = (topic, self._make_sub(topic, spec.type, spec.qos))
+                self._latched_waiting[topic] = now
+                self.resubscribed[topic] = self.resubscribed.get(topic, 0) + 1
+                self.get_logger().warning(
+                    f'{topic}: its latched message had not arrived {now - since:.0f} s after '
+                    f'its publisher was matched; subscribed again')
 
     def add_vehicle(self, name: str) -> None:
         self.state.add_vehicle(name)
@@ -100,5 +162,9 @@ class BridgeNode(Node):
         for topic, sub in self._subs:
             for msg, _ in take_messages(sub):
                 ingest(topic, msg)
+                if self._latched_waiting.pop(topic, 0) != 0:  # it came
+                    self.get_logger().info(f'{topic}: received')
                 n += 1
+        if self._latched_waiting:
+            self._check_latched()
         return n

@@ -62,10 +62,15 @@ def parse_args(argv):
                           '(default: find them in the ROS graph)')
     src.add_argument('--bag', type=Path, default=None, metavar='BAG',
                      help='open this recording (run_team.sh --record) instead of joining')
+    p.add_argument('--terrain', type=Path, default=None, metavar='FILE',
+                   help="the team's terrain file (a run's context/terrain.npz), drawn at once "
+                        "instead of waiting for the world's latched grids")
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     a = p.parse_args(own)  # ROS arguments (--ros-args ...) go to rclpy
     if not 1 <= a.port <= 65535:
         raise UsageError(f'--port: must be between 1 and 65535, got {a.port}')
+    if a.terrain is not None and a.bag is not None:
+        raise UsageError('--terrain: only for a live map (a recording has its own)')
     return a
 
 
@@ -234,6 +239,13 @@ def _serve_live(args, argv) -> int:
         vehicles = [v.name for v in sc.team.vehicles]
         title, n_true = sc.name, int(sc.target.true_count)
     state = MapState(vehicles, title=title, n_true=n_true)
+    if args.terrain is not None:
+        from wisar_msgs_py.terrain import Terrain, TerrainError
+        try:
+            state.set_terrain(Terrain.load(args.terrain))
+        except (OSError, ValueError, TerrainError) as exc:
+            print(f'{PROG}: --terrain: {args.terrain}: {exc}', file=sys.stderr)
+            return 2
     server = MapServer(state, mode='live', host=args.host, port=args.port)
     loop = asyncio.new_event_loop()
     started = threading.Event()
@@ -267,6 +279,10 @@ def _serve_live(args, argv) -> int:
     finally:
         if node is not None:
             node.poll()  # what came in since the last poll
+            if state.dropped:
+                print(f'{PROG}: dropped {state.dropped} malformed messages ('
+                      + '; '.join(f'{t}: {why}' for t, why in state.drop_reasons.items())
+                      + ')', flush=True)
         fut = asyncio.run_coroutine_threadsafe(server.close('the team has stopped'), loop)
         try:
             fut.result(timeout=2.0)

@@ -21,7 +21,8 @@ any time it is asked for (the live end, or a time on the recording's timeline):
   way the replay's figures draw the terrain (:func:`wisar_sim.viz.terrain_raster`).
 
 The message objects may be rclpy's or the ones ``mcap_ros2`` decodes from a bag: only their
-fields are read.  A malformed message is dropped (counted in ``dropped``).
+fields are read.  A malformed message is dropped (counted in ``dropped``, the first reason
+per topic in ``drop_reasons``).
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ class MapState:
         self.title = title
         self.n_true = n_true
         self.dropped = 0
+        self.drop_reasons: dict[str, str] = {}  # topic -> why its first dropped message was
         self._modes: dict[str, str] = {}
         self._grids: dict[str, object] = {}
         self._terrain_png: bytes | None = None
@@ -104,8 +106,9 @@ class MapState:
         """One message of ``topic`` (rclpy's or a decoded one)."""
         try:
             self._ingest(topic, msg)
-        except (C.MessageError, AttributeError, KeyError, TypeError, ValueError):
+        except (C.MessageError, AttributeError, KeyError, TypeError, ValueError) as exc:
             self.dropped += 1
+            self.drop_reasons.setdefault(topic, f'{type(exc).__name__}: {exc}')
 
     def _ingest(self, topic, msg):
         if topic == T.CLOCK:
@@ -135,7 +138,7 @@ class MapState:
                        'pts': [[_r(p.position.x), _r(p.position.y)] for p in msg.poses]})
         elif topic in _GRIDS:
             self._grids[_GRIDS[topic]] = msg
-            if len(self._grids) == len(_GRIDS):
+            if len(self._grids) == len(_GRIDS) and self._terrain_png is None:
                 self._terrain()
 
     def _pose(self, v, msg):
@@ -187,15 +190,19 @@ class MapState:
     # ------------------------------------------------------------------ terrain
     def _terrain(self):
         from wisar_msgs_py.terrain import Terrain
-        from wisar_sim.viz import terrain_raster
         elev, origin, res = C.grid_to_array(self._grids['elevation'], 'elevation')
         trees = C.grid_to_array(self._grids['tree_cover'], 'tree_cover')[0] > 50
         obst = C.grid_to_array(self._grids['obstacles'], 'obstacles')[0] > 50
         # the elevation grid holds 0..100 from the lowest to the highest cell: its colours
         # (scaled between the extremes) are those of the metres it came from
-        terrain = Terrain(origin, res, elev.astype(float), trees, obst)
+        self.set_terrain(Terrain(origin, res, elev.astype(float), trees, obst))
+
+    def set_terrain(self, terrain) -> None:
+        """Draw ``terrain`` (a :class:`~wisar_msgs_py.terrain.Terrain`) as the map's
+        background image (from the world's grids, or a terrain file given at start)."""
+        from wisar_sim.viz import terrain_raster
         ext = [float(v) for v in terrain.extent]
-        h, w = elev.shape
+        h, w = np.shape(terrain.elevation_m)
         scale = min(1.0, TERRAIN_PX / max(h, w))
         px_w, px_h = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
         img = terrain_raster(terrain, ext, max(px_w, px_h))
