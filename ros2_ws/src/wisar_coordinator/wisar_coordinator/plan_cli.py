@@ -24,7 +24,7 @@ def _parser():
                                 'scenario\'s team (UAV ranges, UGV curves, or a baseline).')
     p.add_argument('--scenario', required=True, metavar='NAME|FILE',
                    help='a shipped scenario name or a scenario YAML file')
-    p.add_argument('--method', metavar='NAME', help='proposed, am1 or am2 (default: the '
+    p.add_argument('--method', metavar='NAME', help='proposed, am1, am2 or proposed_plus (default: the '
                    'scenario\'s)')
     p.add_argument('--plot', metavar='FILE.png', help='draw the plan over the terrain')
     p.add_argument('--json', action='store_true', help='print the plan as JSON')

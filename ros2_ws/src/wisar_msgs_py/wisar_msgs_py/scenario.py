@@ -24,7 +24,7 @@ from typing import Any, Mapping
 
 import yaml
 
-METHODS = ('proposed', 'am1', 'am2')
+METHODS = ('proposed', 'am1', 'am2', 'proposed_plus')
 TERRAIN_KINDS = ('flat', 'generated', 'file')
 
 

@@ -2,7 +2,8 @@
 
 ``METHODS`` maps a method name to its team planner, all with the signature of
 :func:`.team.plan_team` (minus ``method``): ``proposed`` (the paper's method), ``am1``
-(Archimedean spirals) and ``am2`` (information gathering).
+(Archimedean spirals), ``am2`` (information gathering) and ``proposed_plus`` (the paper's
+team and roles with the effort placed by optimal search, :mod:`.plus`).
 """
 
 from .team import TeamPlan, TeamPlanOptions, plan_proposed, plan_team
@@ -18,6 +19,11 @@ def _am2(*args, **kwargs):
     return plan_am2(*args, **kwargs)
 
 
-METHODS = {'proposed': plan_proposed, 'am1': _am1, 'am2': _am2}
+def _plus(*args, **kwargs):
+    from .plus import plan_plus
+    return plan_plus(*args, **kwargs)
+
+
+METHODS = {'proposed': plan_proposed, 'am1': _am1, 'am2': _am2, 'proposed_plus': _plus}
 
 __all__ = ['METHODS', 'TeamPlan', 'TeamPlanOptions', 'plan_team']

@@ -1,0 +1,756 @@
+"""``proposed_plus``: the paper's team and roles, with effort placed where it finds the most.
+
+The paper's UAVs sweep a range of iso-probability curves with *equal* effort on every curve
+(eq. 10) and its UGVs ride a few fixed curves (eqs. 15-16).  This planner keeps the roles
+(UAVs search; UGVs search, intercept and confirm every find) and the same lost-person model
+(the curves and the planners' model samples; never the true target), but decides where and
+when each vehicle spends its effort from the target's distribution, after optimal search for
+moving targets (Stone's allocation, Brown's forward-and-backward reasoning about where the
+undetected mass is when the searcher arrives) in receding-horizon form:
+
+* **Percentile coordinates.**  A target's percentile on the curves changes slowly: it is its
+  walking speed more than its luck, so the lost-person distribution is nearly *still* in
+  (bearing, percentile) coordinates while it spreads in the plane.  Sweeping a thin band of
+  percentiles at time ``t`` costs its area at ``t``, which grows like ``t^2`` for every
+  percentile alike; so the order of the bands hardly matters and the best use of a sweep is
+  the bands of least area per percent: the densest, the middle of the distribution.  The
+  equal-effort sweep instead spends most of its time on the far curves (their length grows
+  with the percentile), where the density is low.
+* **UAVs: sector serpentines.**  Each UAV covers one band ``[a, b]`` of percentiles
+  completely, sector by sector: in each sector of bearing (lanes of about
+  ``lane_length_m``) it flies arcs of constant percentile on the propagating curve (eq. 11
+  for every step, at full speed), back and forth, each lane ``spacing`` sensor widths from the
+  last *in percentile* (the width a ``2 r`` footprint spans in percentile there and then), so
+  that lanes abut on the moving distribution rather than on the ground.  A sector is swept
+  up the band and the next one down it, so no time goes on transit.  Short lanes revisit
+  their neighbourhood within tens of seconds, before the walkers drift across the gap (a
+  full turn of the curve takes minutes, and a spiral of abutting turns loses a quarter of
+  the targets between its turns).  The UAVs share the circle in contiguous groups of
+  sectors, in proportion to their sweep rates ``2 r v``, the groups placed so that the longest
+  transit to them is least (bottleneck).  ``b`` is solved so that every UAV ends its last
+  sector at ``t_end``.
+* **UGVs: Stone's allocation of what the UAVs leave.**  UGVs ride curves as in the paper
+  (their planner, with terrain speeds and obstacle detours), but which curves is decided by
+  the density of the samples the UAV plan does *not* detect: with an exponential detection
+  law (a UGV's narrow swath is re-mixed by the walkers' drift between its laps) the effort
+  density that maximises the detections is ``phi = max(0, ln(g / lambda))`` (Stone), ``g`` the
+  undetected mass per area of a percentile band, ``lambda`` set by the UGVs' total sweep
+  ``sum 2 r v T``; UGVs sit at the quantiles of that effort.
+* **Joint choice.**  The UAV band's start ``a`` (with its solved end) is chosen among
+  ``band_starts_pct`` by the team's score on the planners' model samples: a sample counts
+  when a UGV detects it, or when a UAV detects it and some UGV can still reach it by
+  ``t_end`` (joint identification).  With many strong UGVs the best band moves out and the
+  UGVs take the dense middle; with few, the UAVs take it.
+
+Re-plans (clues, lost vehicles) run the same steps from the vehicles' positions on the curves
+in force.  Plans are deterministic: the only randomness is the model samples, drawn from the
+``rng`` passed in.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wisar_msgs_py.types import Trajectory
+
+from .curveops import TWO_PI, ops_for
+from .team import TeamPlan, TeamPlanOptions, eval_set, fit_window, setup
+
+
+@dataclass
+class PlusOptions(TeamPlanOptions):
+    """Options of :func:`plan_plus` (plus the shared :class:`TeamPlanOptions`).
+
+    ``lane_length_m``: length of a UAV lane (a sector's arc at the middle of the band and of
+    the search); ``lane_spacing``: lane spacing in sensor widths, measured in percentile
+    (1: abutting lanes); ``band_starts_pct``: candidate starts ``a`` of the UAV band;
+    ``dtheta_rad``: bearing step within a lane; ``effort_bin_pct``: width of the percentile
+    bands of the UGV allocation; ``min_band_pct``: narrowest UAV band tried."""
+
+    samples: int = 800
+    lane_length_m: float = 1500.0
+    lane_spacing: float = 1.0
+    band_starts_pct: tuple = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+    dtheta_rad: float = TWO_PI / 60
+    effort_bin_pct: float = 2.0
+    min_band_pct: float = 0.5
+
+    def validate(self):
+        def bad(key, problem):
+            raise ValueError(f'PlusOptions.{key}: {problem}')
+        for key in ('lane_length_m', 'lane_spacing', 'dtheta_rad', 'effort_bin_pct',
+                    'min_band_pct'):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                bad(key, f'must be a positive number, got {v!r}')
+        if not self.band_starts_pct or not all(0.0 <= float(a) < 100.0
+                                               for a in self.band_starts_pct):
+            bad('band_starts_pct', f'must list percentiles in [0, 100), got '
+                                   f'{self.band_starts_pct!r}')
+        if self.dtheta_rad > math.pi / 4:
+            bad('dtheta_rad', f'must be at most pi/4, got {self.dtheta_rad!r}')
+
+
+# ---------------------------------------------------------------------------------------------
+# Percentile geometry
+
+def band_width_pct(ops, theta, t, p, radius_m):
+    """Width in percent of a ``2 radius_m`` footprint centred on the ``p`` curve at bearing
+    ``theta`` and time ``t``: ``2 r / (d rho / d p)`` (lanes arrays)."""
+    dp = 0.5
+    hi = np.minimum(p + dp, 100.0)
+    lo = np.maximum(p - dp, 0.0)
+    drdp = (ops.radius(theta, t, hi) - ops.radius(theta, t, lo)) / np.maximum(hi - lo, 1e-9)
+    return 2.0 * radius_m / np.maximum(drdp, 1e-6)
+
+
+def band_areas(curves, t_s: float, edges_pct) -> np.ndarray:
+    """Area (m^2) between consecutive curves ``edges_pct`` at time ``t_s`` (polygon areas
+    through the table's bearings), shape ``(len(edges) - 1,)``."""
+    th = curves.bearings_rad
+    r = np.maximum.accumulate(curves.radius(th[None, :], float(t_s),
+                                            np.asarray(edges_pct, float)[:, None]), axis=0)
+    area = 0.5 * np.sin(TWO_PI / th.size) * np.sum(r * np.roll(r, -1, axis=1), axis=1)
+    return np.maximum(np.diff(area), 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Sector serpentines (UAVs)
+
+@dataclass
+class SerpentineSpec:
+    """One UAV's sweep: from ``start_xy`` at ``t_start_s`` it covers the percentile band
+    ``band_pct = (a, b)`` of each sector of ``sectors_rad`` (shape ``(n, 2)``: ``(lo, hi)``
+    bearings, in the order swept; consecutive sectors share an edge: ``hi`` of one is ``lo``
+    of the next when ``progression`` is +1, the other way round when -1) in lanes of constant
+    percentile ``spacing`` footprint widths apart, at ``speed_mps``, until ``t_end_s``.  The
+    first sector is swept up the band (from ``a``), the next down it, and so on; after the
+    last sector the sweep starts over from the first."""
+
+    start_xy: tuple
+    t_start_s: float
+    t_end_s: float
+    speed_mps: float
+    radius_m: float
+    band_pct: tuple
+    sectors_rad: np.ndarray
+    progression: int = 1
+    spacing: float = 1.0
+
+
+@dataclass
+class SerpentineResult:
+    """``trajectory`` from the start to ``t_end_s`` (or the end of the path);
+    ``t_first_pass_s``: when the last sector was finished (``inf``: not by ``t_end_s``);
+    ``progress``: sectors covered by ``t_end_s`` (fractions for the current one) over the
+    sector count, more than 1 when the first pass ended early (by the share of the search
+    left); ``lanes``: number of lanes flown; ``path``: rows ``(t, x, y, theta, p, kind)``, kind
+    0 lane step, 1 move to the next lane, 2 transit."""
+
+    trajectory: Trajectory
+    t_first_pass_s: float
+    progress: float
+    lanes: int
+    path: np.ndarray
+
+
+def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
+                         max_cycles: int = 100_000) -> list[SerpentineResult]:
+    """Fly every :class:`SerpentineSpec` (vectorised over the specs; see the class).
+
+    The specs advance in lockstep, one lane per cycle: a *move* step (to the next lane's
+    percentile; or, when the band of the sector is done, to the entry of the next sector: no
+    move when it is adjacent, a straight transit otherwise; or, when the sweep ended on the
+    far edge, nowhere, and the lane that follows is flown back to the edge shared with the next
+    sector), then ``K`` lane steps of equal bearing across the sector (``K`` from the widest
+    sector and ``dtheta_rad``).  Every step is eq. 11: the UAV flies straight at full speed
+    to intercept the propagating curve point it aims at, solved exactly by
+    :meth:`CurveOps.intercept_time`."""
+    ops = ops_for(curves)
+    L = len(specs)
+    if L == 0:
+        return []
+    sects = [np.asarray(sp.sectors_rad, float).reshape(-1, 2) for sp in specs]
+    smax = max(sc.shape[0] for sc in sects)
+    sec = np.zeros((L, smax, 2))
+    nsec = np.zeros(L, np.intp)
+    for i, sc in enumerate(sects):
+        if sc.shape[0] == 0:
+            raise ValueError('SerpentineSpec.sectors_rad: needs at least one sector')
+        if np.any(sc[:, 1] <= sc[:, 0]):
+            raise ValueError('SerpentineSpec.sectors_rad: each sector needs lo < hi')
+        sec[i, :sc.shape[0]] = sc
+        nsec[i] = sc.shape[0]
+
+    def f(name):
+        return np.array([float(getattr(sp, name)) for sp in specs])
+
+    v, rad, kap, t_end, t_beg = (f('speed_mps'), f('radius_m'), f('spacing'), f('t_end_s'),
+                                 f('t_start_s'))
+    prog = np.array([1.0 if sp.progression >= 0 else -1.0 for sp in specs])
+    a = np.array([float(sp.band_pct[0]) for sp in specs])
+    b = np.array([float(sp.band_pct[1]) for sp in specs])
+    if np.any(b <= a) or np.any(a < 0) or np.any(b > 100):
+        raise ValueError('SerpentineSpec.band_pct: needs 0 <= a < b <= 100')
+    if np.any(v <= ops.growth_max_mps):
+        raise ValueError(f"SerpentineSpec.speed_mps: must exceed the curves' growth rate "
+                         f'{ops.growth_max_mps:.3g} m/s')
+    if np.any(kap <= 0) or np.any(rad <= 0):
+        raise ValueError('SerpentineSpec: spacing and radius_m must be positive')
+    K = max(1, int(math.ceil(float(np.max(sec[:, :, 1] - sec[:, :, 0])) / dtheta_rad - 1e-9)))
+    rows_ = np.arange(L)
+    x = np.array([float(sp.start_xy[0]) for sp in specs])
+    y = np.array([float(sp.start_xy[1]) for sp in specs])
+    t = t_beg.copy()
+    s_idx = np.zeros(L, np.intp)
+    lo, hi = sec[:, 0, 0].copy(), sec[:, 0, 1].copy()
+    th = np.where(prog > 0, lo, hi)  # the entry edge of the first sector
+    P = a.copy()
+    d_p = np.ones(L)
+    started = np.zeros(L, bool)
+    closing = np.zeros(L, bool)
+    passes = np.zeros(L, np.intp)
+    t_first = np.full(L, np.inf)
+    lanes = np.zeros(L, np.intp)
+    progress_end = np.full(L, np.nan)
+    rec_i = [rows_]
+    rec_rows = [np.stack([t, x, y, th, P, np.full(L, 2.0)], axis=1)]
+
+    def move(idx, th1, p1, kind):
+        """Eq. 11 from the current state of lanes ``idx`` to ``(th1, p1)``; records."""
+        dt, r1 = ops.intercept_time(th1, p1, x[idx], y[idx], t[idx], v[idx],
+                                    return_radius=True)
+        ok = np.isfinite(dt) & (dt > 1e-6)
+        if ok.any():
+            j = idx[ok]
+            t1 = t[j] + dt[ok]
+            x1 = ops.lkp[0] + r1[ok] * np.cos(th1[ok])
+            y1 = ops.lkp[1] + r1[ok] * np.sin(th1[ok])
+            rec_i.append(j)
+            kk = np.broadcast_to(np.asarray(kind, float), ok.shape)[ok]
+            rec_rows.append(np.stack([t1, x1, y1, th1[ok], p1[ok], kk], axis=1))
+            x[j], y[j], t[j] = x1, y1, t1
+        th[idx], P[idx] = th1, p1
+
+    def finish(idx):
+        frac = np.clip(np.where(d_p[idx] > 0, P[idx] - a[idx], b[idx] - P[idx])
+                       / (b[idx] - a[idx]), 0.0, 1.0)
+        progress_end[idx] = np.where(
+            passes[idx] > 0,
+            1.0 + (t_end[idx] - t_first[idx]) / np.maximum(t_end[idx] - t_beg[idx], 1e-9),
+            (s_idx[idx] + frac) / nsec[idx])
+
+    active = np.flatnonzero(t < t_end)
+    cycles = 0
+    while active.size and cycles < max_cycles:
+        cycles += 1
+        A_ = active
+        # -- the move step
+        th1, p1 = th[A_].copy(), P[A_].copy()
+        kind = np.full(A_.size, 1.0)
+        adv = ~started[A_]  # the first cycle enters the first sector
+        was_closing = started[A_] & closing[A_]
+        st = np.flatnonzero(started[A_] & ~was_closing)
+        if st.size:
+            j = A_[st]
+            w = band_width_pct(ops, th[j], t[j], P[j], rad[j])
+            pn = P[j] + d_p[j] * kap[j] * w
+            inside = np.where(d_p[j] > 0, pn <= b[j], pn >= a[j])
+            p1[st[inside]] = pn[inside]
+            out = st[~inside]
+            if out.size:
+                jo = A_[out]
+                shared = np.where(prog[jo] > 0, hi[jo], lo[jo])
+                at = np.abs(th[jo] - shared) < 1e-9
+                adv[out[at]] = True
+                closing[jo[~at]] = True  # the next lane goes back to the shared edge
+        adv[was_closing] = True
+        closing[A_[was_closing]] = False
+        ai = np.flatnonzero(adv)
+        if ai.size:
+            j = A_[ai]
+            go = started[j]
+            jg = j[go]
+            if jg.size:
+                s_new = s_idx[jg] + 1
+                wrapped = s_new >= nsec[jg]
+                first_end = wrapped & (passes[jg] == 0)
+                t_first[jg[first_end]] = t[jg[first_end]]
+                passes[jg[wrapped]] += 1
+                s_new = np.where(wrapped, 0, s_new)
+                s_idx[jg] = s_new
+                lo[jg], hi[jg] = sec[jg, s_new, 0], sec[jg, s_new, 1]
+                d_p[jg] *= -1.0
+            entry = np.where(prog[j] > 0, lo[j], hi[j])
+            gap = np.abs(np.mod(entry - th[j] + math.pi, TWO_PI) - math.pi)
+            adjacent = go & (gap < 1e-9)
+            th[j[adjacent]] = entry[adjacent]
+            th1[ai] = entry
+            kind[ai[~adjacent]] = 2.0
+            started[j] = True
+        move(A_, th1, p1, kind)
+        lanes[A_] += 1
+        # -- the lane: K steps across the sector, away from the edge the UAV is on
+        at_lo = np.abs(th[A_] - lo[A_]) <= np.abs(th[A_] - hi[A_])
+        th0 = np.where(at_lo, lo[A_], hi[A_])
+        th_end = np.where(at_lo, hi[A_], lo[A_])
+        for k in range(1, K + 1):
+            live = t[A_] < t_end[A_]
+            if not live.any():
+                break
+            j = A_[live]
+            move(j, (th0 + (th_end - th0) * (k / K))[live], P[j], 0.0)
+        done = t[A_] >= t_end[A_]
+        if done.any():
+            finish(A_[done])
+        active = A_[~done]
+    out = []
+    rows_i = np.concatenate(rec_i)
+    rows = np.concatenate(rec_rows)
+    order = np.argsort(rows_i, kind='stable')
+    counts = np.bincount(rows_i, minlength=L)
+    paths = np.split(rows[order], np.cumsum(counts)[:-1])
+    for i in range(L):
+        pth = _strictly_timed(paths[i])
+        pr = float(progress_end[i]) if np.isfinite(progress_end[i]) else float(
+            s_idx[i] / nsec[i])
+        out.append(SerpentineResult(Trajectory(pth[:, 0], pth[:, 1:3]), float(t_first[i]),
+                                    pr, int(lanes[i]), pth))
+    return out
+
+
+def _strictly_timed(rows):
+    rows = np.asarray(rows)
+    if rows.shape[0] < 2:
+        return rows
+    keep = np.concatenate([[True], np.diff(rows[:, 0]) > 1e-6])
+    return rows[keep]
+
+
+# ---------------------------------------------------------------------------------------------
+# Scoring on the planners' model samples
+
+class PlanScorer:
+    """First detection times of the planners' model samples (an :class:`~.evaluate.EvalSet`)
+    by planned trajectories, and the team's score.
+
+    UAV trajectories are checked at their own vertex times (the samples, which walk at
+    about 1 m/s, are interpolated there), so that a fast UAV's turns are not cut by the
+    samples' time step; UGV trajectories, slower than their vertex spacing, on the samples'
+    own times.  ``weights`` ``(N,)``: each sample's weight (default 1)."""
+
+    def __init__(self, ev, t_end_s: float, weights=None):
+        self.ev = ev
+        self.t_end = float(t_end_s)
+        self.w = np.ones(ev.n) if weights is None else np.asarray(weights, float)
+
+    def uav_times(self, traj: Trajectory, radius_m: float, speed_mps: float,
+                  target_speed_max_mps: float) -> np.ndarray:
+        """``(N,)`` first time (s) a UAV on ``traj`` sees each sample (``inf``: never).
+
+        Exact swept-disk contacts (:func:`~wisar_coordinator.coverage.segment_contact`) of
+        the UAV's own segments with the samples' linear motion, on the candidate pairs only:
+        a contact inside the window of sample time ``T_k`` needs the UAV to pass within
+        ``r + (v + v_t) dt`` of the sample's position at ``T_k``."""
+        from wisar_coordinator.coverage import segment_contact
+
+        ev = self.ev
+        T = ev.times
+        out = np.full(ev.n, np.inf)
+        m = (traj.t > T[0]) & (traj.t < T[-1])
+        tt = np.concatenate([[T[0]], traj.t[m], [T[-1]]])
+        vxy = traj.position_at(tt)
+        gx = traj.position_at(T)  # the UAV at the sample times
+        dt = float(np.max(np.diff(T))) if T.size > 1 else 0.0
+        reach = float(radius_m) + (float(speed_mps) + float(target_speed_max_mps)) * dt + 1.0
+        d2 = ((ev.xy[:, :, 0] - gx[None, :, 0]) ** 2 + (ev.xy[:, :, 1] - gx[None, :, 1]) ** 2)
+        ci, ck = np.nonzero(d2 <= reach * reach)
+        if ci.size == 0:
+            return out
+        # UAV segments overlapping [T_(k-1), T_(k+1)].
+        lo_t = T[np.maximum(ck - 1, 0)]
+        hi_t = T[np.minimum(ck + 1, T.size - 1)]
+        m0 = np.maximum(np.searchsorted(tt, lo_t, side='right') - 1, 0)
+        m1 = np.minimum(np.searchsorted(tt, hi_t, side='left'), tt.size - 1)
+        cnt = np.maximum(m1 - m0, 0)
+        ii = np.repeat(ci, cnt)
+        mm = np.repeat(m0, cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+        if ii.size == 0:
+            return out
+        key = np.unique(ii * tt.size + mm)
+        ii, mm = key // tt.size, key % tt.size
+        s0, s1 = self._sample_at(ii, tt[mm]), self._sample_at(ii, tt[mm + 1])
+        hit, frac = segment_contact(vxy[mm], vxy[mm + 1], s0, s1, float(radius_m))
+        tc = tt[mm] + np.nan_to_num(frac) * (tt[mm + 1] - tt[mm])
+        # Seen from the air at the sample time nearest the contact.
+        kk = np.clip(np.rint((tc - T[0]) / max(dt, 1e-9)).astype(np.intp), 0, T.size - 1)
+        hit &= ev.visible[ii, kk]
+        if hit.any():
+            np.minimum.at(out, ii[hit], tc[hit])
+        return out
+
+    def ugv_times(self, trajs, radii_m) -> np.ndarray:
+        """``(N, V)`` first time (s) each UGV meets each sample (``inf``: never)."""
+        from wisar_coordinator.coverage import detection_times, first_contacts, \
+            sample_trajectories
+
+        if not trajs:
+            return np.full((self.ev.n, 0), np.inf)
+        vxy = sample_trajectories(trajs, self.ev.times)
+        k, frac = first_contacts(vxy, self.ev.xy, np.asarray(radii_m, float))
+        return detection_times(k, frac, self.ev.times)
+
+    def team_score(self, uav_t, ugv_t, ugv_trajs, ugv_speeds_mps) -> float:
+        """Weighted share of the samples the team finds: a UGV meets them before ``t_end``,
+        or a UAV sees them first and some UGV can still get to them by ``t_end`` (straight
+        line at its speed: joint identification)."""
+        t_g = ugv_t.min(axis=1) if ugv_t.size else np.full(self.ev.n, np.inf)
+        t_a = uav_t
+        found = t_g <= self.t_end
+        first_uav = (t_a < t_g) & (t_a <= self.t_end)
+        if first_uav.any() and ugv_trajs:
+            i = np.flatnonzero(first_uav)
+            ta = t_a[i]
+            pos = self._sample_at(i, ta)
+            best = np.full(i.size, np.inf)
+            for tr, sp in zip(ugv_trajs, ugv_speeds_mps):
+                g = tr.position_at(ta)
+                d = np.hypot(g[:, 0] - pos[:, 0], g[:, 1] - pos[:, 1]) / float(sp)
+                best = np.minimum(best, d)
+            found[i] |= ta + best <= self.t_end
+        return float(np.sum(self.w * found) / max(np.sum(self.w), 1e-12))
+
+    def _sample_at(self, idx, t):
+        T = self.ev.times
+        j = np.clip(np.searchsorted(T, t, side='right') - 1, 0, T.size - 2)
+        w = np.clip((t - T[j]) / (T[j + 1] - T[j]), 0.0, 1.0)
+        xy = self.ev.xy
+        return xy[idx, j] * (1.0 - w)[:, None] + xy[idx, j + 1] * w[:, None]
+
+
+# ---------------------------------------------------------------------------------------------
+# Stone's allocation of the UGVs' effort
+
+def stone_allocation(mass, area_m2, effort_m2):
+    """Effort density ``phi`` (coverage factor, swept area per unit area) over cells of
+    ``mass`` (probability) and ``area_m2`` that maximises the detection probability
+    ``sum mass_j (1 - exp(-phi_j))`` for a total swept area ``sum phi_j area_j = effort_m2``
+    (an exponential detection law).  Stone's solution: ``phi_j = max(0, ln(g_j / lam))``
+    with ``g_j = mass_j / area_j``, ``lam`` solved by root finding on the total.
+    Returns ``(phi, lam)``; cells of no mass or no area get no effort."""
+    from scipy.optimize import brentq
+
+    m = np.asarray(mass, float)
+    A = np.asarray(area_m2, float)
+    E = float(effort_m2)
+    phi = np.zeros(m.shape)
+    ok = (m > 0) & (A > 0)
+    if E <= 0 or not ok.any():
+        return phi, float('inf')
+    g = m[ok] / A[ok]
+    lg = np.log(g)
+
+    def excess(log_lam):
+        return float(np.sum(A[ok] * np.maximum(lg - log_lam, 0.0))) - E
+
+    hi = float(lg.max())
+    lo = hi - 1.0
+    while excess(lo) < 0:
+        lo = hi - 2.0 * (hi - lo)
+    log_lam = brentq(excess, lo, hi, xtol=1e-12, rtol=1e-12)
+    phi[ok] = np.maximum(lg - log_lam, 0.0)
+    return phi, float(math.exp(log_lam))
+
+
+def effort_quantiles(edges_pct, effort, n: int) -> np.ndarray:
+    """The ``n`` percentiles that split the effort of bands ``edges_pct`` (``(B+1,)``
+    edges, ``effort`` ``(B,)``, spread evenly within each band) into equal shares, each at
+    the middle of its share: ``(n,)``, increasing."""
+    e = np.asarray(effort, float)
+    edges = np.asarray(edges_pct, float)
+    total = float(e.sum())
+    if n <= 0:
+        return np.zeros(0)
+    if total <= 0:
+        return 0.5 * (edges[0] + edges[-1]) + np.zeros(n)
+    cum = np.concatenate([[0.0], np.cumsum(e)]) / total
+    q = (np.arange(n) + 0.5) / n
+    return np.interp(q, cum, edges)
+
+
+def sketch_rides(curves, starts, t0_s: float, t_end_s: float, pcts, bearings, speeds,
+                 step_s: float = 20.0) -> list[Trajectory]:
+    """Quick UGV rides for scoring candidates: straight to the curve point at the slot
+    bearing (eq. 11's interception), then counter-clockwise along the propagating curve at
+    full speed (terrain and obstacles ignored; the final rides are :mod:`.ugv`'s)."""
+    ops = ops_for(curves)
+    n = len(pcts)
+    if n == 0:
+        return []
+    p = np.asarray(pcts, float)
+    th = np.asarray(bearings, float).copy()
+    v = np.asarray(speeds, float)
+    sx = np.array([float(s[0]) for s in starts])
+    sy = np.array([float(s[1]) for s in starts])
+    dt, r = ops.intercept_time(th, p, sx, sy, np.full(n, float(t0_s)), v, return_radius=True)
+    dt = np.where(np.isfinite(dt), dt, t_end_s - t0_s)
+    tj = np.minimum(t0_s + dt, t_end_s)
+    ts = [np.full(n, t0_s), tj]
+    xs = [np.stack([sx, sy], axis=1), np.stack([ops.lkp[0] + r * np.cos(th),
+                                                ops.lkp[1] + r * np.sin(th)], axis=1)]
+    t = tj.copy()
+    while np.any(t < t_end_s - 1e-9):
+        t1 = np.minimum(t + step_s, t_end_s)
+        rho = np.maximum(ops.radius(th, t, p), 1.0)
+        th = th + v * (t1 - t) / rho
+        x, y = ops.point(th, t1, p)
+        ts.append(t1)
+        xs.append(np.stack([x, y], axis=1))
+        t = t1
+    T = np.stack(ts, axis=1)
+    X = np.stack(xs, axis=1)
+    out = []
+    for i in range(n):
+        keep = np.concatenate([[True], np.diff(T[i]) > 1e-6])
+        out.append(Trajectory(T[i][keep], X[i][keep]))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# UAV sectors
+
+def uav_groups(curves, uavs, positions, t0_s: float, a_pct: float, n_sectors: int):
+    """Contiguous groups of ``n_sectors`` equal sectors of bearing, one per UAV, sized in
+    proportion to the UAVs' sweep rates ``r v``, placed and assigned so that the longest
+    transit to a group's entry (its nearer end, on the ``a_pct`` curve) is least (ties: the
+    least total).  ``uavs``: ``(name, speed_mps, radius_m)``; ``positions``: name -> xy.
+    Returns name -> ``(sectors (n, 2) in sweep order, progression)``."""
+    import itertools
+
+    ops = ops_for(curves)
+    nu = len(uavs)
+    n_total = max(int(n_sectors), nu)
+    rate = np.array([float(r) * float(v) for _, v, r in uavs])
+    share = n_total * rate / rate.sum()
+    counts = np.maximum(np.floor(share).astype(int), 1)
+    while counts.sum() > n_total:
+        k = int(np.argmax(np.where(counts > 1, counts - share, -np.inf)))
+        counts[k] -= 1
+    while counts.sum() < n_total:
+        counts[int(np.argmax(share - counts))] += 1
+    alpha = TWO_PI / n_total
+    # Transit time of every UAV to the a_pct curve at a grid of bearings.
+    nb = 8 * n_total
+    grid = alpha * np.arange(nb) / 8.0
+    tt = np.empty((nu, nb))
+    for i, (name, v, _) in enumerate(uavs):
+        px, py = positions[name]
+        tt[i] = ops.intercept_time(grid, np.full(nb, float(a_pct)), np.full(nb, float(px)),
+                                   np.full(nb, float(py)), np.full(nb, float(t0_s)),
+                                   np.full(nb, float(v)))
+    tt = np.where(np.isfinite(tt), tt, 1e12)
+    same = all(np.allclose(positions[n], positions[uavs[0][0]]) for n, _, _ in uavs)
+    perms = ([tuple(range(nu))] if same else
+             list(itertools.permutations(range(nu))) if nu <= 5 else
+             [tuple(np.roll(np.argsort([curves.bearing_of(np.asarray(positions[n]))
+                                       for n, _, _ in uavs]), s)) for s in range(nu)])
+    offsets = [0] if same else range(8)
+    best = None
+    for off in offsets:
+        for perm in perms:
+            start = off
+            cost, plan = [], []
+            for j, i in enumerate(perm):
+                lo_k = start
+                hi_k = start + 8 * int(counts[i])
+                t_lo = tt[i, lo_k % nb]
+                t_hi = tt[i, hi_k % nb]
+                prog = 1 if t_lo <= t_hi else -1
+                cost.append(min(t_lo, t_hi))
+                plan.append((i, lo_k, hi_k, prog))
+                start = hi_k
+            key = (round(max(cost), 6), round(sum(cost), 6))
+            if best is None or key < best[0]:
+                best = (key, plan)
+    out = {}
+    for i, lo_k, hi_k, prog in best[1]:
+        ks = np.arange(lo_k, hi_k, 8)
+        sec = np.stack([grid[0] + alpha * ks / 8.0, grid[0] + alpha * (ks + 8) / 8.0], axis=1)
+        sec = sec if prog > 0 else sec[::-1]
+        out[uavs[i][0]] = (sec, prog)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The planner
+
+def _band_ends(curves, a, t0, t_end, t_mid, sweep_m2_s, etas, min_band):
+    """UAV band ends ``b`` for start ``a`` at the sweep efficiencies ``etas``: the band's
+    area at ``t_mid`` equals what the team sweeps, ``eta * S * t_mid^2 (1/t0 - 1/t_end)``
+    (the area of every band grows like ``t^2``)."""
+    edges = np.arange(a, 100.0 + 1e-9, 0.5)
+    if edges[-1] < 100.0:
+        edges = np.append(edges, 100.0)
+    cum = np.concatenate([[0.0], np.cumsum(band_areas(curves, t_mid, edges))])
+    need = np.asarray(etas, float) * sweep_m2_s * t_mid ** 2 * (1.0 / t0 - 1.0 / t_end)
+    b = np.interp(need, cum, edges, right=100.0)
+    return np.clip(b, a + min_band, 100.0)
+
+
+def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
+              rng=None, options=None) -> TeamPlan:
+    """Plan (or re-plan) the team by ``proposed_plus`` (see the module docstring)."""
+    from .ugv import (ApproachGrids, UgvCurveOptions, UgvSpec, assign_slots, plan_ugv_curves,
+                      SLOT_STAGGER)
+
+    o = options if isinstance(options, PlusOptions) else PlusOptions(
+        **(vars(options) if options is not None else {}))
+    o.validate()
+    s = setup(scenario, curves, method='proposed_plus', t_start_s=t_start_s,
+              positions=positions, vehicles=vehicles, rng=rng, options=o)
+    clock = time.perf_counter()
+    info: dict = {'timings_s': {}, 'messages': {}}
+    ops = ops_for(curves)
+    t0, t_end = s.t0, s.t_end
+    t_mid = 0.5 * (t0 + t_end)
+    vt_max = float(scenario.target.model.speed_max_mps)
+    ev = eval_set(scenario, curves, terrain, s)
+    scorer = PlanScorer(ev, t_end)
+    info['timings_s']['samples'] = time.perf_counter() - clock
+    uavs = [(v.name, float(v.speed_mps), float(v.radius_m)) for v in s.uavs]
+    ugvs = [UgvSpec(v.name, float(v.speed_mps), float(v.radius_m), s.positions[v.name])
+            for v in s.ugvs]
+    # Percentile of every sample at mid-search, for the UGV allocation.
+    k_mid = int(np.argmin(np.abs(ev.times - t_mid)))
+    p_mid = ops.percentile_of(ev.xy[:, k_mid, 0], ev.xy[:, k_mid, 1],
+                              np.full(ev.n, ev.times[k_mid]))
+    edges = np.arange(0.0, 100.0 + 1e-9, o.effort_bin_pct)
+    areas = band_areas(curves, ev.times[k_mid], edges)
+    bins = np.clip(np.searchsorted(edges, p_mid, side='right') - 1, 0, edges.size - 2)
+    T_left = t_end - t0
+    effort = sum(2.0 * u.radius_m * u.speed_mps * max(0.0, T_left - math.hypot(
+        u.start[0] - ops.lkp[0], u.start[1] - ops.lkp[1]) / u.speed_mps) for u in ugvs)
+
+    def ugv_layout(uav_t):
+        """Stone's allocation of the UGVs on what the UAVs leave: (pcts, counts)."""
+        if not ugvs:
+            return (), ()
+        left = scorer.w * ~(uav_t <= t_end)
+        mass = np.bincount(bins, weights=left, minlength=edges.size - 1) / scorer.w.sum()
+        mass = np.convolve(np.pad(mass, 1, mode='edge'), [0.25, 0.5, 0.25], mode='valid')
+        phi, _ = stone_allocation(mass, areas, effort)
+        q = effort_quantiles(edges, phi * areas, len(ugvs))
+        q = np.clip(np.round(q * 2.0) / 2.0, 0.5, 100.0)
+        pcts, counts = np.unique(q, return_counts=True)
+        return tuple(float(p) for p in pcts), tuple(int(c) for c in counts)
+
+    def slots_sketch(pcts, counts):
+        sl = []
+        for j, (p, c) in enumerate(zip(pcts, counts)):
+            off = TWO_PI * ((j * SLOT_STAGGER) % 1.0)
+            sl += [(p, off + TWO_PI * k / c) for k in range(c)]
+        return sl
+
+    # ---- candidates: UAV band starts, each with a few band ends, swept together
+    t1 = time.perf_counter()
+    cands = []
+    if uavs:
+        sweep = sum(2.0 * r * v / o.lane_spacing for _, v, r in uavs)
+        specs, owner = [], []
+        for a in sorted(set(float(x) for x in o.band_starts_pct)):
+            bs = _band_ends(curves, a, t0, t_end, t_mid, sweep, (0.7, 0.8, 0.9, 1.0),
+                            o.min_band_pct)
+            bs = sorted(set(round(float(b), 2) for b in bs if b > a))
+            rho = float(curves.mean_radius(t_mid, 0.5 * (a + bs[-1])))
+            n_sec = max(len(uavs), int(round(TWO_PI * rho / o.lane_length_m)))
+            groups = uav_groups(curves, uavs, s.positions, t0, a, n_sec)
+            for b in bs:
+                for name, v, r in uavs:
+                    sec, prog = groups[name]
+                    specs.append(SerpentineSpec(s.positions[name], t0, t_end, v, r, (a, b),
+                                                sec, prog, o.lane_spacing))
+                    owner.append((a, b, name))
+        sims = simulate_serpentines(curves, specs, dtheta_rad=o.dtheta_rad)
+        by = {}
+        for (a, b, name), sim in zip(owner, sims):
+            by.setdefault((a, b), {})[name] = sim
+        spd = {name: v for name, v, _ in uavs}
+        rad = {name: r for name, _, r in uavs}
+        for (a, b), team in by.items():
+            ts = {n: scorer.uav_times(team[n].trajectory, rad[n], spd[n], vt_max) for n in team}
+            t_u = np.min(np.stack(list(ts.values())), axis=0)
+            cands.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u,
+                          'uav_score': float(np.sum(scorer.w * (t_u <= t_end)) / scorer.w.sum())})
+        # Per band start, the band end of the best UAV score.
+        best_b = {}
+        for c in cands:
+            if c['a'] not in best_b or c['uav_score'] > best_b[c['a']]['uav_score']:
+                best_b[c['a']] = c
+        cands = list(best_b.values())
+    else:
+        cands = [{'a': None, 'b': None, 'sims': {}, 'uav_t': np.full(ev.n, np.inf),
+                  'uav_score': 0.0}]
+    info['timings_s']['uav_sweeps'] = time.perf_counter() - t1
+
+    # ---- the UGVs for every candidate, and the team's score
+    t2 = time.perf_counter()
+    lanes, ref = [], []
+    for ci, c in enumerate(cands):
+        c['ugv'] = ugv_layout(c['uav_t'])
+        sl = slots_sketch(*c['ugv'])
+        for u, (p, bb) in zip(sorted(ugvs, key=lambda u: u.name), sl):
+            lanes.append((u, p, bb))
+            ref.append(ci)
+    if lanes:
+        rides = sketch_rides(curves, [u.start for u, _, _ in lanes], t0, t_end,
+                             [p for _, p, _ in lanes], [bb for _, _, bb in lanes],
+                             [u.speed_mps for u, _, _ in lanes], o.ugv_step_s)
+        gt = scorer.ugv_times(rides, [u.radius_m for u, _, _ in lanes])
+        ref = np.asarray(ref)
+    for ci, c in enumerate(cands):
+        if lanes:
+            cols = np.flatnonzero(ref == ci)
+            c['score'] = scorer.team_score(c['uav_t'], gt[:, cols], [rides[j] for j in cols],
+                                           [lanes[j][0].speed_mps for j in cols])
+        else:
+            c['score'] = c['uav_score'] if not ugvs else 0.0
+    best = max(cands, key=lambda c: (c['score'], -(c['a'] or 0.0)))
+    info['candidates'] = [{'band_pct': (c['a'], c['b']), 'score': round(c['score'], 4),
+                           'uav_score': round(c['uav_score'], 4),
+                           'ugv_curves_pct': c['ugv'][0]} for c in cands]
+    info['timings_s']['ugv_allocation'] = time.perf_counter() - t2
+
+    # ---- the final plan: the chosen sweeps; the UGVs' rides by the UGV planner
+    t3 = time.perf_counter()
+    trajectories, ugv_curve, ok, failed = {}, {}, True, []
+    for name, sim in best['sims'].items():
+        trajectories[name] = fit_window(sim.trajectory, t0, t_end)
+    if ugvs:
+        pcts, counts = best['ugv']
+        grids = None if (terrain is None or terrain.is_flat) else ApproachGrids(terrain)
+        slots, _ = assign_slots(curves, terrain, ugvs, t0, pcts, counts, grids=grids)
+        probs = [(u.start, t0, UgvCurveOptions(speed_mps=u.speed_mps, radius_m=u.radius_m,
+                                               curve_pct=slots[u.name][0], t_end_s=t_end,
+                                               join_bearing_rad=slots[u.name][1],
+                                               step_s=o.ugv_step_s)) for u in ugvs]
+        for u, r in zip(ugvs, plan_ugv_curves(curves, terrain, probs, grids=grids)):
+            trajectories[u.name] = fit_window(r.trajectory, t0, t_end)
+            ugv_curve[u.name] = float(slots[u.name][0])
+            if not r.success:
+                ok = False
+                failed.append(u.name)
+                info['messages'][u.name] = r.message
+        info['ugv_curves'] = {'curves_pct': list(pcts), 'per_curve': list(counts)}
+    info['timings_s']['final'] = time.perf_counter() - t3
+    info['timings_s']['total'] = time.perf_counter() - clock
+    if best['a'] is not None:
+        info['uav_band_pct'] = (best['a'], best['b'])
+        info['uav_progress'] = {n: round(sim.progress, 3) for n, sim in best['sims'].items()}
+    info['score'] = best['score']
+    msg = 'ok' if ok else f'plans failed for {", ".join(failed)}: ' + '; '.join(
+        info['messages'].get(n, '') for n in failed)
+    return TeamPlan('proposed_plus', t0, t_end, trajectories, {}, ugv_curve, ok, msg, info)
