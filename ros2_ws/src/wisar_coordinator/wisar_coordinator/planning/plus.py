@@ -533,8 +533,10 @@ def uav_groups(curves, uavs, positions, t0_s: float, a_pct: float, n_sectors: in
 
     ops = ops_for(curves)
     nu = len(uavs)
-    n_total = max(int(n_sectors), nu)
     rate = np.array([float(r) * float(v) for _, v, r in uavs])
+    n_total = max(int(n_sectors), nu)
+    if np.allclose(rate, rate[0]):  # equal UAVs: equal groups
+        n_total = nu * max(1, int(round(n_total / nu)))
     share = n_total * rate / rate.sum()
     counts = np.maximum(np.floor(share).astype(int), 1)
     while counts.sum() > n_total:

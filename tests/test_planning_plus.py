@@ -1,0 +1,274 @@
+"""proposed_plus: Stone's allocation, the sector serpentines, the sample scorer, the plans."""
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from planning_fixtures import analytic_curves
+from wisar_coordinator.coverage import first_contacts_reference
+from wisar_coordinator.planning import METHODS, plan_team
+from wisar_coordinator.planning.curveops import ops_for
+from wisar_coordinator.planning.evaluate import EvalSet, make_eval_set
+from wisar_coordinator.planning.plus import (PlanScorer, PlusOptions, SerpentineSpec,
+                                             band_areas, band_width_pct, effort_quantiles,
+                                             simulate_serpentines, stone_allocation,
+                                             uav_groups)
+from wisar_msgs_py.scenario import VehicleSpec, load_scenario
+from wisar_msgs_py.terrain import Terrain
+
+TWO_PI = 2 * math.pi
+FAST = PlusOptions(samples=200, eval_dt_s=10.0, band_starts_pct=(10.0, 30.0))
+
+
+@pytest.fixture(scope='module')
+def curves():
+    return analytic_curves(t_max_s=6000.0, ellipticity=0.1)
+
+
+# ------------------------------------------------------------------------------- Stone
+
+def _detect(m, A, phi):
+    return float(np.sum(m * (1.0 - np.exp(-phi))))
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_stone_allocation_is_the_brute_force_optimum(seed):
+    rng = np.random.default_rng(seed)
+    m = rng.uniform(0.01, 1.0, 3)
+    A = rng.uniform(0.5, 3.0, 3)
+    E = float(rng.uniform(0.2, 6.0))
+    phi, lam = stone_allocation(m, A, E)
+    assert_allclose(np.sum(phi * A), E, rtol=1e-9)
+    assert np.all(phi >= 0)
+    # Brute force over the budget simplex: phi_1, phi_2 on a grid, phi_3 from the budget.
+    best = -1.0
+    g = np.linspace(0.0, E / A[0], 401)
+    for p1 in g:
+        p2 = np.linspace(0.0, (E - p1 * A[0]) / A[1], 401)
+        p3 = (E - p1 * A[0] - p2 * A[1]) / A[2]
+        val = m[0] * (1 - np.exp(-p1)) + m[1] * (1 - np.exp(-p2)) + m[2] * (1 - np.exp(-p3))
+        best = max(best, float(val.max()))
+    ours = _detect(m, A, phi)
+    assert ours >= best - 1e-9
+    assert ours <= best + 2e-3  # the grid's resolution
+    # KKT: cells with effort share the marginal return lam; the others' is below it.
+    marg = m / A * np.exp(-phi)
+    assert_allclose(marg[phi > 0], lam, rtol=1e-6)
+    assert np.all(m[phi == 0] / A[phi == 0] <= lam * (1 + 1e-9))
+
+
+def test_stone_allocation_edges():
+    phi, lam = stone_allocation([0.0, 0.0], [1.0, 1.0], 5.0)
+    assert np.all(phi == 0) and lam == math.inf
+    phi, _ = stone_allocation([0.5, 0.5], [1.0, 1.0], 0.0)
+    assert np.all(phi == 0)
+    # Equal cells share equally; a much denser cell gets everything first.
+    phi, _ = stone_allocation([0.5, 0.5], [1.0, 1.0], 2.0)
+    assert_allclose(phi, [1.0, 1.0])
+    phi, _ = stone_allocation([0.9, 0.01], [1.0, 1.0], 1.0)
+    assert_allclose(phi, [1.0, 0.0])
+
+
+def test_effort_quantiles():
+    # Equal effort in two bands: two UGVs at the middles of the bands.
+    assert_allclose(effort_quantiles([0, 10, 20], [1.0, 1.0], 2), [5.0, 15.0])
+    # All effort in the second band: quantiles spread evenly through it.
+    assert_allclose(effort_quantiles([0, 10, 20], [0.0, 3.0], 3), [10 + 10 / 6, 15, 20 - 10 / 6])
+
+
+# ------------------------------------------------------------------------- geometry
+
+def test_band_width_and_areas_match_the_analytic_curves(curves):
+    ops = ops_for(curves)
+    th = np.array([0.3, 2.0])
+    t = np.array([4000.0, 5000.0])
+    p = np.array([30.0, 70.0])
+    # r = (0.15 + 0.009 p) t (1 + e cos theta): dr/dp = 0.009 t (1 + e cos theta).
+    drdp = 0.009 * t * (1 + 0.1 * np.cos(th))
+    # (the table is linear in bearing between its 1 degree nodes: 1e-5 of cos)
+    assert_allclose(band_width_pct(ops, th, t, p, 30.0), 60.0 / drdp, rtol=1e-5)
+    # Area between two curves of the same shape: integral of r^2/2 over the bearings.
+    c0 = analytic_curves(t_max_s=6000.0)
+    r = lambda q: (0.15 + 0.009 * q) * 4000.0  # noqa: E731
+    a = band_areas(c0, 4000.0, [20.0, 40.0, 60.0])
+    exact = math.pi * np.array([r(40) ** 2 - r(20) ** 2, r(60) ** 2 - r(40) ** 2])
+    assert_allclose(a, exact, rtol=2e-4)
+
+
+# ------------------------------------------------------------------------- serpentines
+
+def _spec(curves, band=(30.0, 50.0), n=4, width=TWO_PI / 8, spacing=1.0, t1=4600.0,
+          start=(0.0, 0.0), prog=1):
+    sec = np.array([(k * width, (k + 1) * width) for k in range(n)])
+    if prog < 0:
+        sec = sec[::-1]
+    return SerpentineSpec(start, 3600.0, t1, 50.0, 30.0, band, sec, prog, spacing)
+
+
+def test_serpentine_flies_lanes_of_constant_percentile_at_full_speed(curves):
+    res = simulate_serpentines(curves, [_spec(curves), _spec(curves, prog=-1, spacing=0.8)])
+    for r, sp in zip(res, (1.0, 0.8)):
+        tr = r.trajectory
+        v = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
+        assert_allclose(v[1:], 50.0, rtol=1e-6)
+        rows = r.path
+        lane = rows[1:][rows[1:, 5] == 0]
+        # Every lane point lies on its curve at its time (IsoCurves, not the planner's ops).
+        rc = curves.radius(lane[:, 3], lane[:, 0], lane[:, 4])
+        assert_allclose(np.hypot(lane[:, 1], lane[:, 2]), rc, rtol=1e-9, atol=1e-6)
+        # Each move to the next lane advances the percentile by `spacing` footprint widths.
+        hop = rows[rows[:, 5] == 1]
+        prev = rows[np.flatnonzero(rows[:, 5] == 1) - 1]
+        dp = np.abs(hop[:, 4] - prev[:, 4])
+        moved = dp > 0
+        h = 1e-3
+        drdp = (curves.radius(prev[:, 3], prev[:, 0], prev[:, 4] + h)
+                - curves.radius(prev[:, 3], prev[:, 0], prev[:, 4] - h)) / (2 * h)
+        assert_allclose(dp[moved], (sp * 60.0 / drdp)[moved], rtol=2e-3)
+        assert np.all((rows[:, 4] >= 30.0 - 1e-9) & (rows[:, 4] <= 50.0 + 1e-9))
+
+
+def test_serpentine_covers_still_targets_of_its_band(curves):
+    """Targets that stay on their curve (the percentile coordinates in which the lanes
+    abut) are all met inside the swept sectors, by a plain per-step check."""
+    spec = _spec(curves, band=(30.0, 45.0), n=2, spacing=0.9, t1=5400.0)
+    r = simulate_serpentines(curves, [spec])[0]
+    assert math.isfinite(r.t_first_pass_s) and r.progress > 1.0
+    rng = np.random.default_rng(3)
+    n = 300
+    th = rng.uniform(0.02, 2 * TWO_PI / 8 - 0.02, n)
+    p = rng.uniform(30.5, 44.5, n)
+    ts = np.arange(3600.0, r.t_first_pass_s, 0.5)
+    txy = curves.point(th[:, None], ts[None, :], p[:, None])
+    vxy = r.trajectory.position_at(ts)[None]
+    k, _ = first_contacts_reference(vxy, txy, [30.0])
+    assert np.all(k[:, 0] >= 0)
+    # Outside the band nothing near its edge is met.
+    p_out = rng.uniform(55.0, 60.0, n)
+    k2, _ = first_contacts_reference(vxy, curves.point(th[:, None], ts[None, :],
+                                                       p_out[:, None]), [30.0])
+    assert np.all(k2[:, 0] < 0)
+
+
+def test_uav_groups_share_the_circle():
+    c = analytic_curves(t_max_s=6000.0)
+    uavs = [('uav_1', 50.0, 30.0), ('uav_2', 50.0, 30.0), ('uav_3', 100.0, 30.0)]
+    at = {n: (0.0, 0.0) for n, _, _ in uavs}
+    g = uav_groups(c, uavs, at, 3600.0, 20.0, 12)
+    widths = {n: float(np.sum(s[:, 1] - s[:, 0])) for n, (s, _) in g.items()}
+    assert_allclose(sum(widths.values()), TWO_PI)
+    assert_allclose(widths['uav_3'], 2 * widths['uav_1'])  # twice the sweep rate
+    # Scattered UAVs: the longest transit to a group is no longer than the best of every
+    # assignment of the UAVs to the three thirds of the circle (brute force).
+    pos = {'uav_1': (2000.0, 100.0), 'uav_2': (-1000.0, 1700.0), 'uav_3': (-900.0, -1800.0)}
+    same = [(n, 50.0, 30.0) for n, _, _ in uavs]
+    g = uav_groups(c, same, pos, 3600.0, 30.0, 12)
+    ops = ops_for(c)
+
+    def tt(n, th):
+        return float(ops.intercept_time(np.array([th]), np.array([30.0]),
+                                        np.array([pos[n][0]]), np.array([pos[n][1]]),
+                                        np.array([3600.0]), np.array([50.0]))[0])
+
+    chosen = max(min(tt(n, s[0, 0] if prog > 0 else s[0, 1]), tt(n, s[-1, 1] if prog > 0
+                                                                   else s[-1, 0]))
+                 for n, (s, prog) in g.items())
+    thirds = [TWO_PI * k / 3 for k in range(3)]
+    brute = min(max(min(tt(n, lo), tt(n, lo + TWO_PI / 3)) for n, lo in zip(perm, thirds))
+                for perm in itertools.permutations(pos))
+    assert chosen <= brute + 1e-6
+
+
+# ------------------------------------------------------------------------------ scorer
+
+def test_scorer_uav_times_equal_a_fine_swept_check(curves):
+    sc = load_scenario('table1')
+    ev = make_eval_set(sc.target.model, None, curves, 3600.0, 4600.0, 300, 5.0,
+                       np.random.default_rng(4))
+    # Samples walk the model from the LKP; add still ones on the band so that many are met.
+    rng = np.random.default_rng(5)
+    th, p = rng.uniform(0, TWO_PI / 4, 300), rng.uniform(30, 50, 300)
+    xy = np.concatenate([ev.xy, curves.point(th[:, None], ev.times[None, :], p[:, None])])
+    vis = np.ones(xy.shape[:2], bool)
+    vis[::7] = False  # some never visible from the air
+    ev = EvalSet(ev.times, xy, vis)
+    r = simulate_serpentines(curves, [_spec(curves)])[0]
+    t_ours = PlanScorer(ev, 4600.0).uav_times(r.trajectory, 30.0, 50.0, 1.5)
+    # Reference: both sampled every 0.1 s, the plain per-interval check.
+    ts = np.arange(3600.0, 4600.0 + 1e-9, 0.1)
+    fine = np.stack([np.interp(ts, ev.times, xy[:, :, 0][i]) for i in range(len(xy))])
+    fine = np.stack([fine, np.stack([np.interp(ts, ev.times, xy[:, :, 1][i])
+                                     for i in range(len(xy))])], axis=-1)
+    k, fr = first_contacts_reference(r.trajectory.position_at(ts)[None], fine, [30.0])
+    t_ref = np.where(k[:, 0] >= 0, ts[np.maximum(k[:, 0], 0)] + 0.1 * np.nan_to_num(fr[:, 0]),
+                     np.inf)
+    t_ref[~vis[:, 0]] = np.inf
+    hit = np.isfinite(t_ref)
+    assert hit.sum() > 100
+    assert np.array_equal(np.isfinite(t_ours), hit)
+    assert_allclose(t_ours[hit], t_ref[hit], atol=0.2)
+
+
+# ------------------------------------------------------------------------------- plans
+
+def _scenario(n_uav=2, n_ugv=4, t0=3600.0, t1=4800.0):
+    sc = load_scenario('table1')
+    uavs = tuple(VehicleSpec(f'uav_{i + 1}', 'uav', i + 1, 50.0, 30.0, (0.0, 0.0))
+                 for i in range(n_uav))
+    ugvs = tuple(VehicleSpec(f'ugv_{i + 1}', 'ugv', i + 1, 5.0, 5.0, (0.0, 0.0))
+                 for i in range(n_ugv))
+    team = dataclasses.replace(sc.team, uavs=uavs, ugvs=ugvs)
+    return dataclasses.replace(sc, team=team, start_s=t0, end_s=t1, method='proposed_plus')
+
+
+def test_plans_respect_speeds_and_obstacles(curves):
+    assert 'proposed_plus' in METHODS
+    sc = _scenario()
+    base = Terrain.flat(16000, 20)
+    xs, ys = base.cell_centres()
+    obs = np.zeros((ys.size, xs.size), bool)
+    for cx, cy in ((1500.0, 0.0), (-800.0, 1300.0), (0.0, -1700.0)):
+        obs |= np.hypot(xs[None, :] - cx, ys[:, None] - cy) < 250
+    ter = Terrain(base.origin_xy, 20, np.zeros(obs.shape), np.zeros(obs.shape, bool), obs)
+    plan = plan_team(sc, curves, ter, options=FAST)
+    again = plan_team(sc, curves, ter, options=FAST)
+    assert plan.success, plan.message
+    assert plan.method == 'proposed_plus'
+    assert set(plan.trajectories) == {'uav_1', 'uav_2', 'ugv_1', 'ugv_2', 'ugv_3', 'ugv_4'}
+    for name, tr in plan.trajectories.items():
+        assert tr.t_start == 3600.0 and tr.t_end == 4800.0
+        assert np.array_equal(tr.xy, again.trajectories[name].xy)
+        v = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
+        vmax = 50.0 if name.startswith('uav') else 5.0
+        assert v.max() <= vmax * (1 + 1e-6), name
+        if name.startswith('ugv'):
+            assert ter.traversable(tr.resample(1.0).xy).all(), name
+    # A re-plan from scattered positions, later, for a subset.
+    pos = {'uav_1': (1200.0, -300.0), 'ugv_2': (-400.0, 900.0)}
+    re = plan_team(sc, curves, ter, t_start_s=4200.0, positions=pos,
+                   vehicles=['uav_1', 'ugv_2'], options=FAST)
+    assert set(re.trajectories) == {'uav_1', 'ugv_2'}
+    for name, tr in re.trajectories.items():
+        assert tr.t_start == 4200.0 and tr.t_end == 4800.0
+        assert_allclose(tr.xy[0], pos[name])
+
+
+def test_finds_more_than_the_paper_method_on_fixed_targets():
+    """Common random numbers: the same 300 targets, the mission engine, a short search."""
+    from wisar_coordinator.context import MissionContext
+    from wisar_sim.engine import run_targets
+
+    sc = load_scenario('table1')
+    sc = dataclasses.replace(sc, start_s=3600.0, end_s=5400.0,
+                             curves=dataclasses.replace(sc.curves, samples=4000))
+    ctx = MissionContext.from_scenario(sc)
+    seeds = [np.random.SeedSequence(11, spawn_key=(i,)) for i in range(300)]
+    found = {}
+    for m in ('proposed', 'proposed_plus'):
+        res = run_targets(ctx, m, seeds)
+        found[m] = sum(r.found for r in res)
+    assert found['proposed_plus'] > 1.1 * found['proposed'], found
