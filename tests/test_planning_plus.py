@@ -258,17 +258,15 @@ def test_plans_respect_speeds_and_obstacles(curves):
 
 
 def test_finds_more_than_the_paper_method_on_fixed_targets():
-    """Common random numbers: the same 300 targets, the mission engine, a short search."""
+    """Common random numbers: the same 300 targets, the mission engine, Table 1's search."""
     from wisar_coordinator.context import MissionContext
     from wisar_sim.engine import run_targets
 
     sc = load_scenario('table1')
-    sc = dataclasses.replace(sc, start_s=3600.0, end_s=5400.0,
-                             curves=dataclasses.replace(sc.curves, samples=4000))
     ctx = MissionContext.from_scenario(sc)
     seeds = [np.random.SeedSequence(11, spawn_key=(i,)) for i in range(300)]
     found = {}
     for m in ('proposed', 'proposed_plus'):
         res = run_targets(ctx, m, seeds)
         found[m] = sum(r.found for r in res)
-    assert found['proposed_plus'] > 1.1 * found['proposed'], found
+    assert found['proposed_plus'] > found['proposed'] + 10, found

@@ -50,7 +50,7 @@ def _check_window(plan, names, t0, t1):
 
 
 def test_registry_and_determinism(curves, flat):
-    assert set(METHODS) == {'proposed', 'am1', 'am2'}
+    assert set(METHODS) == {'proposed', 'am1', 'am2', 'proposed_plus'}
     sc = _scenario()
     a = plan_team(sc, curves, flat, options=FAST)
     b = plan_team(sc, curves, flat, options=FAST)

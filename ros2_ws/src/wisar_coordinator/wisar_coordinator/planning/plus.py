@@ -71,7 +71,7 @@ class PlusOptions(TeamPlanOptions):
     ``dtheta_rad``: bearing step within a lane; ``effort_bin_pct``: width of the percentile
     bands of the UGV allocation; ``min_band_pct``: narrowest UAV band tried."""
 
-    samples: int = 800
+    samples: int = 1000
     lane_length_m: float = 1500.0
     lane_spacing: float = 1.0
     band_starts_pct: tuple = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0)
@@ -341,12 +341,17 @@ class PlanScorer:
     UAV trajectories are checked at their own vertex times (the samples, which walk at
     about 1 m/s, are interpolated there), so that a fast UAV's turns are not cut by the
     samples' time step; UGV trajectories, slower than their vertex spacing, on the samples'
-    own times.  ``weights`` ``(N,)``: each sample's weight (default 1)."""
+    own times.  ``weights`` ``(N,)``: each sample's weight (default 1).  A UAV's find counts
+    when a UGV can get there by ``t_end`` in ``eta_factor`` times its straight-line time
+    plus ``eta_extra_s`` (the dispatch, the target's walk, the approach)."""
 
-    def __init__(self, ev, t_end_s: float, weights=None):
+    def __init__(self, ev, t_end_s: float, weights=None, eta_factor: float = 2.0,
+                 eta_extra_s: float = 60.0):
         self.ev = ev
         self.t_end = float(t_end_s)
         self.w = np.ones(ev.n) if weights is None else np.asarray(weights, float)
+        self.eta_factor = float(eta_factor)
+        self.eta_extra_s = float(eta_extra_s)
 
     def uav_times(self, traj: Trajectory, radius_m: float, speed_mps: float,
                   target_speed_max_mps: float) -> np.ndarray:
@@ -405,9 +410,14 @@ class PlanScorer:
         return detection_times(k, frac, self.ev.times)
 
     def team_score(self, uav_t, ugv_t, ugv_trajs, ugv_speeds_mps) -> float:
-        """Weighted share of the samples the team finds: a UGV meets them before ``t_end``,
-        or a UAV sees them first and some UGV can still get to them by ``t_end`` (straight
-        line at its speed: joint identification)."""
+        """Weighted share of the samples the team finds (:meth:`team_found`)."""
+        found = self.team_found(uav_t, ugv_t, ugv_trajs, ugv_speeds_mps)
+        return float(np.sum(self.w * found) / max(np.sum(self.w), 1e-12))
+
+    def team_found(self, uav_t, ugv_t, ugv_trajs, ugv_speeds_mps) -> np.ndarray:
+        """``(N,)`` bool: the samples the team finds: a UGV meets them before ``t_end``, or
+        a UAV sees them first and some UGV can still get to them by ``t_end`` (straight line
+        at its speed: joint identification)."""
         t_g = ugv_t.min(axis=1) if ugv_t.size else np.full(self.ev.n, np.inf)
         t_a = uav_t
         found = t_g <= self.t_end
@@ -421,8 +431,8 @@ class PlanScorer:
                 g = tr.position_at(ta)
                 d = np.hypot(g[:, 0] - pos[:, 0], g[:, 1] - pos[:, 1]) / float(sp)
                 best = np.minimum(best, d)
-            found[i] |= ta + best <= self.t_end
-        return float(np.sum(self.w * found) / max(np.sum(self.w), 1e-12))
+            found[i] |= ta + self.eta_factor * best + self.eta_extra_s <= self.t_end
+        return found
 
     def _sample_at(self, idx, t):
         T = self.ev.times
@@ -637,15 +647,20 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     effort = sum(2.0 * u.radius_m * u.speed_mps * max(0.0, T_left - math.hypot(
         u.start[0] - ops.lkp[0], u.start[1] - ops.lkp[1]) / u.speed_mps) for u in ugvs)
 
-    def ugv_layout(uav_t):
-        """Stone's allocation of the UGVs on what the UAVs leave: (pcts, counts)."""
+    def ugv_layout(uav_t, band, n_near):
+        """``n_near`` UGVs spread over the UAVs' band (to confirm their finds soon), the
+        others by Stone's allocation on what the UAVs leave: (pcts, counts)."""
         if not ugvs:
             return (), ()
+        n_far = len(ugvs) - n_near
         left = scorer.w * ~(uav_t <= t_end)
         mass = np.bincount(bins, weights=left, minlength=edges.size - 1) / scorer.w.sum()
         mass = np.convolve(np.pad(mass, 1, mode='edge'), [0.25, 0.5, 0.25], mode='valid')
-        phi, _ = stone_allocation(mass, areas, effort)
-        q = effort_quantiles(edges, phi * areas, len(ugvs))
+        phi, _ = stone_allocation(mass, areas, effort * n_far / len(ugvs))
+        q = effort_quantiles(edges, phi * areas, n_far)
+        if n_near:
+            a_, b_ = band
+            q = np.concatenate([q, a_ + (b_ - a_) * (np.arange(n_near) + 0.5) / n_near])
         q = np.clip(np.round(q * 2.0) / 2.0, 0.5, 100.0)
         pcts, counts = np.unique(q, return_counts=True)
         return tuple(float(p) for p in pcts), tuple(int(c) for c in counts)
@@ -664,7 +679,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         sweep = sum(2.0 * r * v / o.lane_spacing for _, v, r in uavs)
         specs, owner = [], []
         for a in sorted(set(float(x) for x in o.band_starts_pct)):
-            bs = _band_ends(curves, a, t0, t_end, t_mid, sweep, (0.7, 0.8, 0.9, 1.0),
+            bs = _band_ends(curves, a, t0, t_end, t_mid, sweep, (0.8, 0.9, 1.0, 1.1),
                             o.min_band_pct)
             bs = sorted(set(round(float(b), 2) for b in bs if b > a))
             rho = float(curves.mean_radius(t_mid, 0.5 * (a + bs[-1])))
@@ -686,12 +701,17 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
             ts = {n: scorer.uav_times(team[n].trajectory, rad[n], spd[n], vt_max) for n in team}
             t_u = np.min(np.stack(list(ts.values())), axis=0)
             cands.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u,
-                          'uav_score': float(np.sum(scorer.w * (t_u <= t_end)) / scorer.w.sum())})
-        # Per band start, the band end of the best UAV score.
+                          'uav_score': float(np.sum(scorer.w * (t_u <= t_end)) / scorer.w.sum()),
+                          'progress': max(sim.progress for sim in team.values())})
+        # Per band start, the narrowest band the UAVs do not finish before t_end (a sweep
+        # that ends early starts over on ground it has just swept; one that ends far short
+        # leaves sectors unswept); else the widest tried.
         best_b = {}
-        for c in cands:
-            if c['a'] not in best_b or c['uav_score'] > best_b[c['a']]['uav_score']:
-                best_b[c['a']] = c
+        for a in sorted(set(c['a'] for c in cands)):
+            mine = [c for c in cands if c['a'] == a]
+            fit = [c for c in mine if c['progress'] <= 1.0]
+            best_b[a] = (max(fit, key=lambda c: c['progress']) if fit
+                         else min(mine, key=lambda c: c['progress']))
         cands = list(best_b.values())
     else:
         cands = [{'a': None, 'b': None, 'sims': {}, 'uav_t': np.full(ev.n, np.inf),
@@ -701,8 +721,11 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     # ---- the UGVs for every candidate, and the team's score
     t2 = time.perf_counter()
     lanes, ref = [], []
+    near = sorted({0} | ({int(math.ceil(len(ugvs) / 5)), int(math.ceil(len(ugvs) / 3))}
+                         if ugvs and uavs else set()))
+    cands = [dict(c, n_near=n) for c in cands for n in near]
     for ci, c in enumerate(cands):
-        c['ugv'] = ugv_layout(c['uav_t'])
+        c['ugv'] = ugv_layout(c['uav_t'], (c['a'], c['b']), c['n_near'])
         sl = slots_sketch(*c['ugv'])
         for u, (p, bb) in zip(sorted(ugvs, key=lambda u: u.name), sl):
             lanes.append((u, p, bb))
@@ -713,15 +736,27 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                              [u.speed_mps for u, _, _ in lanes], o.ugv_step_s)
         gt = scorer.ugv_times(rides, [u.radius_m for u, _, _ in lanes])
         ref = np.asarray(ref)
+    wsum = float(scorer.w.sum())
     for ci, c in enumerate(cands):
         if lanes:
             cols = np.flatnonzero(ref == ci)
-            c['score'] = scorer.team_score(c['uav_t'], gt[:, cols], [rides[j] for j in cols],
+            c['found'] = scorer.team_found(c['uav_t'], gt[:, cols], [rides[j] for j in cols],
                                            [lanes[j][0].speed_mps for j in cols])
         else:
-            c['score'] = c['uav_score'] if not ugvs else 0.0
-    best = max(cands, key=lambda c: (c['score'], -(c['a'] or 0.0)))
-    info['candidates'] = [{'band_pct': (c['a'], c['b']), 'score': round(c['score'], 4),
+            c['found'] = c['uav_t'] <= t_end
+        c['score'] = float(np.sum(scorer.w * c['found']) / wsum)
+        first = c['uav_t'] < (gt[:, np.flatnonzero(ref == ci)].min(axis=1) if lanes
+                              else np.inf)
+        c['uav_found'] = float(np.sum(scorer.w * (c['found'] & first)) / wsum)
+    # The best team score; among the candidates within one paired standard error of it
+    # (sqrt(discordant samples) / N: the scores share their samples), the one whose UAVs
+    # find (and UGVs confirm) the most: the UGVs' own share was scored on sketched rides.
+    top = max(cands, key=lambda c: (c['score'], -(c['a'] or 0.0)))
+    near = [c for c in cands if top['score'] - c['score'] <= math.sqrt(
+        np.sum(scorer.w * (top['found'] != c['found'])) * scorer.w.max()) / wsum]
+    best = max(near, key=lambda c: (c['uav_found'], c['score']))
+    info['candidates'] = [{'band_pct': (c['a'], c['b']), 'near_ugvs': c['n_near'],
+                           'score': round(c['score'], 4),
                            'uav_score': round(c['uav_score'], 4),
                            'ugv_curves_pct': c['ugv'][0]} for c in cands]
     info['timings_s']['ugv_allocation'] = time.perf_counter() - t2
