@@ -218,9 +218,10 @@ def resume_curve(ugv: UgvBehaviour, k: int, t_s: float, xy):
 
 
 def default_ugv_replanner(ugv: UgvBehaviour, k: int, t_s: float, xy):
-    """The ``resume`` re-plan: :func:`resume_curve` for the proposed method (a UGV with an
-    assigned curve), :func:`~wisar_agents.uav.rejoin_plan` otherwise."""
-    if ugv.method == 'proposed' and ugv.curve_pct is not None:
+    """The ``resume`` re-plan: :func:`resume_curve` for the methods whose UGVs ride curves
+    (``proposed``, ``proposed_plus``: a UGV with an assigned curve),
+    :func:`~wisar_agents.uav.rejoin_plan` otherwise."""
+    if ugv.method in ('proposed', 'proposed_plus') and ugv.curve_pct is not None:
         return resume_curve(ugv, k, t_s, xy)
     plan = rejoin_plan(ugv.plan_xy, ugv.ctx.times, k, xy, float(ugv.spec.speed_mps))
     t_on = float(plan.t[1]) if len(plan) > 1 else float(t_s)
