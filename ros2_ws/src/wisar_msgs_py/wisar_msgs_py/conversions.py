@@ -38,6 +38,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from sensor_msgs.msg import Image
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -549,12 +550,18 @@ def decode_commands_for(batch: CommandBatch, vehicle: str, odoms: Sequence, path
 
 class Attachments:
     """Attachment messages of one topic, kept by header stamp in arrival order until their
-    record takes them (reliable topics keep one writer's order)."""
+    record takes them (reliable topics keep one writer's order).  ``check``: the decoder of
+    the topic's messages, run on arrival, so that a malformed one (NaN, another frame) is
+    refused there (:meth:`add` raises MessageError) and can never take the place of the
+    record's own attachment."""
 
-    def __init__(self):
+    def __init__(self, check=None):
         self._by: dict[int, list] = {}
+        self._check = check
 
     def add(self, msg) -> int:
+        if self._check is not None:
+            self._check(msg)
         ns = stamp_to_ns(msg.header.stamp)
         self._by.setdefault(ns, []).append(msg)
         return ns
@@ -593,34 +600,61 @@ def event_to_string(ev: Event) -> String:
     return String(data=json.dumps(d, separators=(', ', ': '), allow_nan=False))
 
 
-def string_to_event(msg: String) -> Event:
+def string_to_event(msg: String, known_vehicles=None) -> Event:
+    """An event of ``/search/events`` (MessageError for bad JSON, an unknown type, a time
+    that is not finite, or a ``uav``/``ugv``/``vehicle``/``vehicles`` field naming a vehicle
+    outside ``known_vehicles``)."""
     d = loads(msg.data, 'event')
     try:
-        return Event.from_dict(d)
+        ev = Event.from_dict(d)
     except (KeyError, ValueError, TypeError) as exc:
         raise MessageError(f'event: {exc}') from None
+    for key in ('uav', 'ugv', 'vehicle'):
+        if ev.fields.get(key) is not None:
+            check_vehicle(ev.fields[key], known_vehicles, f'event.{key}')
+    names = ev.fields.get('vehicles', [])
+    if not isinstance(names, list):
+        raise MessageError('event.vehicles: must be a list')
+    for i, n in enumerate(names):
+        check_vehicle(n, known_vehicles, f'event.vehicles[{i}]')
+    return ev
 
 
 # ============================================================================ heartbeat
 def heartbeat(name: str, state: str, *, ready: bool, k: int | None = None,
-              hardware_id: str = '') -> DiagnosticStatus:
+              busy: bool = False, hardware_id: str = '') -> DiagnosticStatus:
     """A node's heartbeat: ``level`` OK when ready, WARN otherwise; ``message`` its state
-    (``starting``, ``ready``, ``failsafe_hold`` ...); ``values`` the step it is at."""
+    (``starting``, ``ready``, ``running``, ``failsafe``, ``world_silent``, ``done``);
+    ``values``: ``ready``, ``k`` (the last step it ran) and ``busy`` (inside a long
+    computation: a re-plan, or construction)."""
     msg = DiagnosticStatus()
     msg.level = DiagnosticStatus.OK if ready else DiagnosticStatus.WARN
     msg.name = name
     msg.message = state
     msg.hardware_id = hardware_id or name
     msg.values = [KeyValue(key='ready', value='true' if ready else 'false'),
-                  KeyValue(key='k', value='' if k is None else str(int(k)))]
+                  KeyValue(key='k', value='' if k is None else str(int(k))),
+                  KeyValue(key='busy', value='true' if busy else 'false')]
     return msg
 
 
-def heartbeat_info(msg: DiagnosticStatus) -> dict:
+def heartbeat_info(msg: DiagnosticStatus, expect_name: str | None = None,
+                   where: str = 'heartbeat') -> dict:
+    """The fields of a heartbeat (MessageError for one that is not a node's heartbeat:
+    another ``name`` than ``expect_name``, a ``ready`` or ``busy`` that is not true/false,
+    a ``k`` that is not a whole number)."""
+    if expect_name is not None and msg.name != expect_name:
+        raise MessageError(f'{where}.name: must be {expect_name!r}, got {msg.name!r}')
     vals = {kv.key: kv.value for kv in msg.values}
+    for key in ('ready', 'busy'):
+        if vals.get(key, 'false') not in ('true', 'false'):
+            raise MessageError(f'{where}.values.{key}: must be true or false, '
+                               f'got {vals[key]!r}')
     k = vals.get('k', '')
+    if k and not (k.lstrip('-').isdigit() and len(k) < 19):
+        raise MessageError(f'{where}.values.k: must be a whole number, got {k!r}')
     return {'name': msg.name, 'state': msg.message, 'ready': vals.get('ready') == 'true',
-            'k': int(k) if k.lstrip('-').isdigit() else None}
+            'k': int(k) if k else None, 'busy': vals.get('busy') == 'true'}
 
 
 # ============================================================================ terrain
@@ -649,9 +683,9 @@ def terrain_to_grids(terrain, *, stamp_s: float = 0.0,
 
     * ``obstacles``: 100 impassable, 0 free;
     * ``tree_cover``: 100 under trees (hidden from the air), 0 open;
-    * ``elevation``: 0..100, linear from the lowest to the highest cell; the lowest
-      elevation (m) is the origin's ``z`` (the span is the scenario's relief, an
-      OccupancyGrid cannot carry it).
+    * ``elevation``: 0..100, linear from the lowest to the highest cell, for displays; the
+      lowest elevation (m) is the origin's ``z``.  The metres themselves go beside it as
+      an image (:func:`elevation_to_image`).
     """
     e = terrain.elevation_m
     lo, hi = float(e.min()), float(e.max())
@@ -662,6 +696,46 @@ def terrain_to_grids(terrain, *, stamp_s: float = 0.0,
         'tree_cover': _grid(np.where(terrain.trees, 100, 0), terrain, stamp_s, frame_id),
         'elevation': _grid(elev, terrain, stamp_s, frame_id, z_m=lo),
     }
+
+
+#: Encoding of the elevation image: one little-endian float32 per cell, metres.
+ELEVATION_ENCODING = '32FC1'
+
+
+def elevation_to_image(terrain, *, stamp_s: float = 0.0, frame_id: str = FRAME_MAP) -> Image:
+    """The terrain's elevation in metres as ``sensor_msgs/Image`` (``32FC1``): ``height``
+    rows by ``width`` columns, the same cells in the same order as the OccupancyGrid layers
+    (row 0 the southern edge, column 0 the western; the grid's ``info`` gives the origin and
+    resolution), ``step`` = 4 x width bytes, little-endian.  float32 keeps any elevation on
+    Earth to better than 1 mm."""
+    e = np.ascontiguousarray(terrain.elevation_m, dtype='<f4')
+    msg = Image()
+    msg.header.stamp = to_stamp(stamp_s)
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = (int(n) for n in e.shape)
+    msg.encoding = ELEVATION_ENCODING
+    msg.is_bigendian = 0
+    msg.step = 4 * msg.width
+    msg.data = array.array('B', e.tobytes())
+    return msg
+
+
+def image_to_elevation(msg: Image, where: str = 'elevation') -> np.ndarray:
+    """The elevation (m) of an :func:`elevation_to_image` message, shape ``(height, width)``
+    (MessageError naming the field when the layout is not that one)."""
+    if msg.encoding != ELEVATION_ENCODING:
+        raise MessageError(f'{where}.encoding: must be {ELEVATION_ENCODING}, '
+                           f'got {msg.encoding!r}')
+    h, w = int(msg.height), int(msg.width)
+    if int(msg.step) != 4 * w:
+        raise MessageError(f'{where}.step: must be {4 * w} (4 x width), got {msg.step}')
+    data = bytes(memoryview(msg.data)) if isinstance(msg.data, array.array) else bytes(msg.data)
+    if len(data) != 4 * w * h:
+        raise MessageError(f'{where}.data: {len(data)} bytes for {w} x {h} float32')
+    e = np.frombuffer(data, dtype='>f4' if msg.is_bigendian else '<f4').reshape(h, w)
+    if not np.isfinite(e).all():
+        raise MessageError(f'{where}.data: not finite')
+    return e.astype(float)
 
 
 def grid_to_array(msg: OccupancyGrid, where: str = 'grid'):

@@ -9,8 +9,10 @@ algorithm; those live in the core and are reused as they are).  It
   it is ready) from a thread of its own on the steady clock, so that a long computation
   (a re-plan) does not silence it; the thread beats only while the node's executor is alive:
   its steady timer (which also runs :meth:`on_tick`) has fired within
-  :data:`STALL_S`, or the node is inside a :meth:`busy` section.  A stopped (SIGSTOP) or
-  killed process, or a stuck executor, stops beating;
+  :data:`STALL_S`, or the node is inside a :meth:`busy` section.  Construction counts as
+  busy until the executor's first tick: a node that builds its context and its team plan
+  for seconds before it spins is alive, not stalled.  A stopped (SIGSTOP) or killed
+  process, or a stuck executor, stops beating;
 * drops malformed messages with :meth:`warn_throttled` (one line per reason every few
   seconds, with the count of the ones suppressed), never a crash;
 * offers ``finished`` (a Future the node completes when its work is over) and
@@ -34,7 +36,8 @@ from rclpy.task import Future
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from wisar_msgs_py import params as P
-from wisar_msgs_py.conversions import heartbeat, heartbeat_info
+from wisar_msgs_py.conversions import MessageError, heartbeat, heartbeat_info
+from wisar_msgs_py.liveness import Watchdog
 from wisar_msgs_py.scenario import ScenarioError
 from wisar_msgs_py.topics import QOS_HEARTBEAT, heartbeat_topic
 
@@ -66,7 +69,9 @@ class TeamNode(Node):
         self.k_now: int | None = None
         self._warned: dict[str, list] = {}
         self._hb_pub = self.pub(DiagnosticStatus, heartbeat_topic(self.hb_name), QOS_HEARTBEAT)
-        self._busy = 0
+        self._watchdogs: list[Watchdog] = []
+        self._busy = 1  # construction: released by the first tick (see _tick)
+        self._constructing = True
         self._last_tick = time.monotonic()
         self._tick_timer = self.create_timer(self.settings.heartbeat_period_s, self._tick,
                                              clock=self.steady)
@@ -80,6 +85,10 @@ class TeamNode(Node):
         now = time.monotonic()
         gap = now - self._last_tick
         self._last_tick = now
+        if self._constructing:  # the executor runs: construction is over
+            self._constructing = False
+            self._busy -= 1
+            gap = 0.0
         if gap > 3.0 * self.settings.heartbeat_period_s:
             self.on_stall(gap)
         self.on_tick()
@@ -87,10 +96,18 @@ class TeamNode(Node):
     def on_stall(self, gap_s: float):
         """The executor did not run for ``gap_s`` (a long callback, or the process was
         stopped): heartbeats that arrived meanwhile are still queued, so the watchdogs must
-        not judge the silence.  Nodes with a watchdog excuse their peers here."""
-        watch = getattr(self, 'watch', None)
-        if watch is not None:
-            watch.excuse()
+        not judge the silence: every watchdog of the node (:meth:`watchdog`) excuses its
+        peers."""
+        for w in self._watchdogs:
+            w.excuse()
+
+    def watchdog(self, names, timeout_s: float | None = None) -> Watchdog:
+        """A heartbeat :class:`~wisar_msgs_py.liveness.Watchdog` of this node (default
+        timeout: the ``heartbeat_timeout_s`` parameter), excused on the node's stalls."""
+        w = Watchdog(list(names), self.settings.heartbeat_timeout_s if timeout_s is None
+                     else timeout_s)
+        self._watchdogs.append(w)
+        return w
 
     def _beat_loop(self):
         period = self.settings.heartbeat_period_s
@@ -98,18 +115,24 @@ class TeamNode(Node):
             if self._busy or time.monotonic() - self._last_tick < STALL_S:
                 try:
                     self._hb_pub.publish(heartbeat(self.hb_name, self.state, ready=self.ready,
-                                                   k=self.k_now))
+                                                   k=self.k_now, busy=self._busy > 0))
                 except Exception:  # the context is shutting down
                     return
 
     @contextlib.contextmanager
     def busy(self):
-        """A section that may keep the executor for long (a re-plan): the heartbeat goes on."""
+        """A section that may keep the executor for long (a re-plan): the heartbeat goes on.
+        A long one is a stall of the executor like any other (:meth:`on_stall`): what came
+        in meanwhile is still queued, so no watchdog may judge the silence it saw."""
+        t0 = time.monotonic()
         self._busy += 1
         try:
             yield
         finally:
             self._busy -= 1
+            took = time.monotonic() - t0
+            if took > 3.0 * self.settings.heartbeat_period_s:
+                self.on_stall(took)
 
     def destroy_node(self):
         self._hb_stop.set()
@@ -121,10 +144,28 @@ class TeamNode(Node):
         """Called on every heartbeat (steady time); the nodes check their watchdogs here."""
 
     def subscribe_heartbeat(self, name: str, callback):
-        """Subscribe to ``name``'s heartbeat; ``callback(info_dict)`` on each."""
+        """Subscribe to ``name``'s heartbeat; ``callback(name, info_dict)`` on each (a
+        malformed one, or one of another name, is dropped with a throttled warning and is
+        no beat)."""
         def cb(msg, name=name):
-            callback(name, heartbeat_info(msg))
+            try:
+                info = heartbeat_info(msg, name, f'{name} heartbeat')
+            except MessageError as exc:
+                self.warn_throttled('bad_heartbeat', f'dropped a heartbeat: {exc}')
+                return
+            callback(name, info)
         return self.sub(DiagnosticStatus, heartbeat_topic(name), cb, QOS_HEARTBEAT)
+
+    def attach(self, store, msg, what: str) -> bool:
+        """Keep an attachment message in ``store`` (a checking
+        :class:`~wisar_msgs_py.conversions.Attachments`); a malformed one is dropped with a
+        throttled warning."""
+        try:
+            store.add(msg)
+        except MessageError as exc:
+            self.warn_throttled(f'bad_{what}', f'dropped a {what}: {exc}')
+            return False
+        return True
 
     # ------------------------------------------------------------------ helpers
     # Publishers and subscriptions are made without rclpy's default event handlers (the
@@ -159,13 +200,59 @@ class TeamNode(Node):
             self.finished.set_result(result)
 
 
+#: Prefix of the one line a node prints on stderr when it dies of an exception; the
+#: supervisor finds it in the node's log (:func:`failure_line`).
+FAILED_PREFIX = 'failed: '
+
+
+def failure_summary(exc: BaseException) -> str:
+    """``Type: message (raised at file:line in function[, from file:line in function])``:
+    the exception and where it was raised, and the innermost frame of the project's own
+    code when the exception came from a library."""
+    import traceback
+    frames = traceback.extract_tb(exc.__traceback__)
+    text = f'{type(exc).__name__}: {exc}'
+    if not frames:
+        return text
+
+    def where(f):
+        parts = f.filename.replace('\\', '/').split('/')
+        return f'{"/".join(parts[-2:])}:{f.lineno} in {f.name}'
+
+    inner = frames[-1]
+    ours = next((f for f in reversed(frames) if '/wisar_' in f.filename.replace('\\', '/')),
+                None)
+    text += f' (raised at {where(inner)}'
+    if ours is not None and ours is not inner:
+        text += f', from {where(ours)}'
+    return text + ')'
+
+
+def failure_line(log_text: str, label: str) -> str | None:
+    """The failure summary a node of ``label`` left in its log, if any."""
+    mark = f'{label}: {FAILED_PREFIX}'
+    for line in reversed(log_text.splitlines()):
+        if line.startswith(mark):
+            return line[len(mark):]
+    return None
+
+
+def _report_failure(label: str, exc: BaseException) -> int:
+    import traceback
+    traceback.print_exception(exc, file=sys.stderr, limit=-12)
+    print(f'{label}: {FAILED_PREFIX}{failure_summary(exc)}', file=sys.stderr, flush=True)
+    return 1
+
+
 def run_node(make_node, label: str, args=None, *, until_finished: bool = False) -> int:
     """The Jazzy ``main()`` of every node of the team; returns the process exit status.
 
     ``rclpy.init``, then ``try: spin`` (until ``node.finished`` with ``until_finished``),
     ``except (KeyboardInterrupt, ExternalShutdownException)``, ``finally: destroy_node();
     rclpy.try_shutdown()``.  A bad scenario or parameter ends the node with one line on
-    stderr (prefixed by ``label``) and status 2."""
+    stderr (prefixed by ``label``) and status 2; any other exception with its traceback (the
+    innermost frames) and then one line ``<label>: failed: <Type>: <message> (raised at
+    <file>:<line> in <function>...)`` (:func:`failure_summary`), and status 1."""
     rclpy.init(args=args)
     node = None
     try:
@@ -177,8 +264,12 @@ def run_node(make_node, label: str, args=None, *, until_finished: bool = False) 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ScenarioError, ValueError) as exc:
+        if node is not None:  # raised while running, not a bad parameter or scenario
+            return _report_failure(label, exc)
         print(f'{label}: {exc}', file=sys.stderr)
         return 2
+    except Exception as exc:  # noqa: BLE001 - the node's last word, then exit 1
+        return _report_failure(label, exc)
     finally:
         if node is not None:
             node.destroy_node()

@@ -29,6 +29,8 @@ CLOCK = '/clock'
 OBSTACLES = '/world/obstacles'
 TREE_COVER = '/world/tree_cover'
 ELEVATION = '/world/elevation'
+#: The elevation in metres (sensor_msgs/Image, 32FC1, the cells of the grids above; latched).
+ELEVATION_M = '/world/elevation_m'
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
 TARGETS = '/world/targets'
 #: Step records (std_msgs/String, one JSON object each).
@@ -145,3 +147,7 @@ def compatible(pub: QosSpec, sub: QosSpec) -> bool:
 #: application heartbeat alone (Nav2 bond style).
 HEARTBEAT_PERIOD_S = 0.2
 HEARTBEAT_TIMEOUT_S = 1.5
+#: A live vehicle whose report is this late (s of wall time) while it still beats is stuck in
+#: a computation (lost, reason ``stalled``).  Far above any step's own work: a UAV's resume
+#: re-plan takes well under a second.
+STEP_TIMEOUT_S = 20.0

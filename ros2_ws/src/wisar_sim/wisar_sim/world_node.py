@@ -18,9 +18,12 @@ docs/architecture.md over ROS:
    answer (a vehicle it has no position for stays where it was).
 
 A vehicle is dropped from the step when the coordinator declares it lost (the ``lost`` list
-of its commands) or when the world's own heartbeat watchdog does.  Without a coordinator
+of its commands) and stepped again from the step after the batch whose list no longer
+names it (it rejoined; the batch carries its position); the world's own heartbeat watchdog
+judges the vehicles only once the coordinator is lost.  Without a coordinator
 (its heartbeat silent) the world subscribes to the vehicles' reports itself (latched, so it
-gets the current step's) and goes on with the vehicles alone.  The terrain layers are
+gets the current step's) and goes on with the vehicles alone.  The terrain layers (three
+OccupancyGrids, and the elevation in metres as a 32FC1 Image on ``/world/elevation_m``) are
 published once, latched (TRANSIENT_LOCAL), for latecomers.  The node completes
 ``finished`` when the search is over.
 """
@@ -34,12 +37,12 @@ import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import OccupancyGrid, Odometry
+from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from wisar_coordinator.node import load_context
 from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
-from wisar_msgs_py.liveness import Watchdog
 from wisar_msgs_py.node_common import TeamNode, run_node
 from wisar_sim.world import World
 
@@ -69,6 +72,7 @@ class WorldNode(TeamNode):
         self.search_done = False
         self.coordinator_lost = False
         self.ready_peers: set[str] = set()
+        self._advancing = False  # inside the lockstep loop of _check_step
         self.stats = {'steps': 0, 'observe_s': 0.0, 'publish_s': 0.0, 'wall_start': None,
                       'wall_end': None, 'cpu0': None}
 
@@ -80,13 +84,18 @@ class WorldNode(TeamNode):
             'tree_cover': self.pub(OccupancyGrid, T.TREE_COVER, T.QOS_LATCHED),
             'elevation': self.pub(OccupancyGrid, T.ELEVATION, T.QOS_LATCHED),
         }
+        self.elevation_pub = self.pub(Image, T.ELEVATION_M, T.QOS_LATCHED)
         self.obs_pub = self.pub(String, T.OBSERVATIONS, T.QOS_STEP)
         self.det_pubs = {n: self.pub(Odometry, T.vehicle_topic(n, T.DETECTIONS), T.QOS_STEP)
                          for n in self.names}
         # subscriptions (the reports only once the coordinator is lost)
         self.reports_sub = None
         self.commands_sub = self.sub(String, T.COMMANDS, self._on_commands, T.QOS_STEP)
-        self.watch = Watchdog(self.names + [T.COORDINATOR_NODE], s.heartbeat_timeout_s)
+        # The coordinator decides who is in the team (its batch's lost list); the world
+        # judges the vehicles' heartbeats itself only once the coordinator is lost.
+        self.watch = self.watchdog([T.COORDINATOR_NODE])
+        self.vehicle_watch = self.watchdog(self.names)
+        self._coord_lost_list: set[str] = set()  # the lost list of the last batch
         for n in self.names + [T.COORDINATOR_NODE]:
             self.subscribe_heartbeat(n, self._on_heartbeat)
 
@@ -110,20 +119,22 @@ class WorldNode(TeamNode):
         grids = C.terrain_to_grids(tr, stamp_s=self.ctx.t_start_s)
         for key, pub in self.grid_pubs.items():
             pub.publish(grids[key])
+        self.elevation_pub.publish(C.elevation_to_image(tr, stamp_s=self.ctx.t_start_s))
 
     # ------------------------------------------------------------------ liveness
     def _on_heartbeat(self, name, info):
-        if self.watch.beat(name) and info['ready']:
+        watch = self.watch if name == T.COORDINATOR_NODE else self.vehicle_watch
+        if watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
 
     def on_tick(self):
         if self.k < 0:
             self._maybe_start()
             return
-        for name in self.watch.expired():
-            if name == T.COORDINATOR_NODE:
-                self._lose_coordinator('heartbeat silent')
-            elif name not in self.lost:
+        if self.watch.expired():
+            self._lose_coordinator('heartbeat silent')
+        for name in self.vehicle_watch.expired():
+            if name not in self.lost:
                 self.get_logger().warning(f'{name} lost (heartbeat silent)')
                 self._drop(name)
         self._check_step()
@@ -140,6 +151,7 @@ class WorldNode(TeamNode):
             return
         self.coordinator_lost = True
         self.watch.mark_lost(T.COORDINATOR_NODE)
+        self.vehicle_watch.arm()
         self.get_logger().warning(f'coordinator lost ({why}): going on with the vehicles '
                                   f'alone')
         self.reports_sub = self.sub(String, T.REPORTS, self._on_report, T.QOS_REPORTS_SUB)
@@ -164,7 +176,7 @@ class WorldNode(TeamNode):
             for n in missing:
                 if n != T.COORDINATOR_NODE:
                     self.lost.add(n)
-                    self.watch.mark_lost(n)
+                    self.vehicle_watch.mark_lost(n)
             self.state = 'running'
             self.ready = True
             self._start()
@@ -239,10 +251,16 @@ class WorldNode(TeamNode):
         if b.k == self.k and not self.coordinator_lost:
             self.reports = dict(b.positions)
             self.expect.clear()
-        for n in b.lost:
+        lost_now = set(b.lost)
+        for n in lost_now - self._coord_lost_list:
             if n not in self.lost:
                 self._drop(n)
-                self.watch.mark_lost(n)
+                self.vehicle_watch.mark_lost(n)
+        for n in self._coord_lost_list - lost_now:  # rejoined: stepped again from k + 1
+            self.lost.discard(n)
+            self.vehicle_watch.revive(n)
+            self.get_logger().info(f'{n} rejoined')
+        self._coord_lost_list = lost_now
         if b.done:
             self.search_done = True
         if self.k < 0:
@@ -258,8 +276,22 @@ class WorldNode(TeamNode):
         return self.batch_k >= self.k
 
     def _check_step(self):
-        if self.settings.lockstep and self._step_answered() and not self.finished.done():
-            self._advance()
+        """In lockstep, advance while the step in progress is answered.
+
+        Iterative: a step whose answers are all in when it begins (every vehicle lost, the
+        coordinator's batch already here) is advanced by this loop, not from inside
+        :meth:`_begin_step`, so the stack stays flat however many steps complete at once.
+        A call from within the loop (``_begin_step`` checks its own step) only returns: the
+        loop looks again."""
+        if self._advancing or not self.settings.lockstep:
+            return
+        self._advancing = True
+        try:
+            with self.busy():  # many steps in one callback: the heartbeat goes on
+                while self._step_answered() and not self.finished.done():
+                    self._advance()
+        finally:
+            self._advancing = False
 
     def _advance(self):
         """Step ``k`` is answered (or, when paced, due): move the vehicles, go on."""
