@@ -109,7 +109,7 @@ def _spec(curves, band=(30.0, 50.0), n=4, width=TWO_PI / 8, spacing=1.0, t1=4600
     return SerpentineSpec(start, 3600.0, t1, 50.0, 30.0, band, sec, prog, spacing)
 
 
-def test_serpentine_flies_lanes_of_constant_percentile_at_full_speed(curves):
+def test_serpentine_lanes_abut_and_are_flown_at_full_speed(curves):
     res = simulate_serpentines(curves, [_spec(curves), _spec(curves, prog=-1, spacing=0.8)])
     for r, sp in zip(res, (1.0, 0.8)):
         tr = r.trajectory
@@ -120,16 +120,50 @@ def test_serpentine_flies_lanes_of_constant_percentile_at_full_speed(curves):
         # Every lane point lies on its curve at its time (IsoCurves, not the planner's ops).
         rc = curves.radius(lane[:, 3], lane[:, 0], lane[:, 4])
         assert_allclose(np.hypot(lane[:, 1], lane[:, 2]), rc, rtol=1e-9, atol=1e-6)
-        # Each move to the next lane advances the percentile by `spacing` footprint widths.
+        # Each move to the next lane advances the percentile by `spacing` footprint widths
+        # at that bearing, except the last lane of a sector, which stops on the band's edge.
         hop = rows[rows[:, 5] == 1]
         prev = rows[np.flatnonzero(rows[:, 5] == 1) - 1]
         dp = np.abs(hop[:, 4] - prev[:, 4])
-        moved = dp > 0
         h = 1e-3
         drdp = (curves.radius(prev[:, 3], prev[:, 0], prev[:, 4] + h)
                 - curves.radius(prev[:, 3], prev[:, 0], prev[:, 4] - h)) / (2 * h)
-        assert_allclose(dp[moved], (sp * 60.0 / drdp)[moved], rtol=2e-3)
+        want = sp * 60.0 / drdp
+        on_edge = (np.abs(hop[:, 4] - 30.0) < 1e-9) | (np.abs(hop[:, 4] - 50.0) < 1e-9)
+        moved = dp > 0
+        assert np.sum(moved & ~on_edge) > 10
+        assert_allclose(dp[moved & ~on_edge], want[moved & ~on_edge], rtol=2e-3)
+        assert np.all(dp[moved] <= want[moved] * (1 + 2e-3))
         assert np.all((rows[:, 4] >= 30.0 - 1e-9) & (rows[:, 4] <= 50.0 + 1e-9))
+
+
+def test_serpentine_lanes_abut_along_a_lopsided_sector():
+    """On curves whose percentile spacing changes with bearing, consecutive lanes stay
+    ``spacing`` footprints apart (radially, on the moving curves) at every bearing of the
+    lane, not only where the lane starts."""
+    lop = analytic_curves(t_max_s=6000.0, ellipticity=0.5)
+    spec = _spec(lop, band=(30.0, 60.0), n=1, width=TWO_PI / 4, t1=4200.0)
+    r = simulate_serpentines(lop, [spec], dtheta_rad=TWO_PI / 80)[0]
+    rows = r.path[r.path[:, 0] < r.t_first_pass_s]
+    lanes = np.split(rows, np.flatnonzero(rows[:, 5] != 0))
+    lanes = [ln[ln[:, 5] == 0] for ln in lanes]
+    lanes = [ln for ln in lanes if ln.shape[0] >= 5]
+    assert len(lanes) >= 4
+    for l0, l1 in zip(lanes, lanes[1:]):
+        if np.allclose(l0[:, 4], l1[:, 4]):  # the lane flown back to the shared edge
+            continue
+        # Match bearings, then compare radii at the later lane's times.
+        for row in l1:
+            j = int(np.argmin(np.abs(l0[:, 3] - row[3])))
+            if abs(l0[j, 3] - row[3]) > 1e-9 or row[4] >= 60.0 - 1e-9:
+                continue
+            gap = (curves_radius(lop, row[3], row[0], row[4])
+                   - curves_radius(lop, row[3], row[0], l0[j, 4]))
+            assert abs(abs(gap) - 60.0) < 1.5, (gap, row)
+
+
+def curves_radius(c, th, t, p):
+    return float(c.radius(np.array([th]), t, np.array([p]))[0])
 
 
 def test_serpentine_covers_still_targets_of_its_band(curves):
@@ -270,3 +304,72 @@ def test_finds_more_than_the_paper_method_on_fixed_targets():
         res = run_targets(ctx, m, seeds)
         found[m] = sum(r.found for r in res)
     assert found['proposed_plus'] > found['proposed'] + 10, found
+
+
+# ------------------------------------------------------------------------------ closers
+
+def test_pursue_keeps_to_speed_and_ground_and_reaches_the_goal():
+    from wisar_coordinator.planning.plus import pursue
+    from wisar_msgs_py.types import Trajectory
+
+    goal_path = Trajectory(np.array([0.0, 600.0]), np.array([[1500.0, 0.0], [1500.0, 900.0]]))
+    goal = goal_path.position_at
+    # Flat: straight steps at full speed until it is on the (slower) goal, then with it.
+    tr = pursue(None, (0.0, 0.0), 0.0, 600.0, 5.0, goal, step_s=10.0)
+    v = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
+    assert v.max() <= 5.0 + 1e-9
+    assert tr.t[0] == 0.0 and tr.t[-1] == 600.0
+    assert np.hypot(*(tr.position_at(600.0) - goal(600.0))) < 1.0
+    # An obstacle wall between the start and the goal: around it, never through it.
+    base = Terrain.flat(6000, 20)
+    xs, ys = base.cell_centres()
+    obs = (np.abs(xs[None, :] - 700.0) < 60) & (np.abs(ys[:, None]) < 1200)
+    ter = Terrain(base.origin_xy, 20, np.zeros(obs.shape), np.zeros(obs.shape, bool), obs)
+    tr = pursue(ter, (0.0, 0.0), 0.0, 900.0, 5.0, lambda t: np.array([1500.0, 0.0]),
+                step_s=20.0)
+    assert ter.traversable(tr.resample(1.0).xy).all()
+    v = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
+    assert v.max() <= 5.0 * (1 + 1e-6)
+    # The detour (about 2 x 1270 m + 200 m) takes longer than the straight 300 s ...
+    d = np.hypot(*(tr.xy - np.array([1500.0, 0.0])).T)
+    arrive = tr.t[np.argmax(d < 25.0)]
+    assert d.min() < 25.0 and arrive > 450.0
+
+
+def test_closers_confirm_late_finds(curves):
+    """A UAV sweeping far from every UGV near the end: UGVs sent to it are chosen, because
+    on the samples they confirm finds that would otherwise come too late."""
+    from wisar_coordinator.planning.plus import _closers
+    from wisar_coordinator.planning.ugv import UgvSpec
+    from wisar_msgs_py.types import Trajectory
+
+    # Still samples on the band's curves, so that the UAV finds many all along its sweep.
+    rng = np.random.default_rng(8)
+    times = np.arange(3600.0, 4600.0 + 1e-9, 5.0)
+    th, p = rng.uniform(0.0, math.pi, 400), rng.uniform(30.0, 50.0, 400)
+    xy = curves.point(th[:, None], times[None, :], p[:, None])
+    ev = EvalSet(times, xy, np.ones(xy.shape[:2], bool))
+    sim = simulate_serpentines(curves, [_spec(curves, t1=4600.0)])[0]
+    far = (-4000.0, -4000.0)
+    u_late = sim.trajectory.position_at(4200.0)
+    near = tuple(u_late * (1.0 + 1500.0 / np.hypot(*u_late)))  # 1.5 km further out
+    ugvs = [UgvSpec('ugv_1', 5.0, 5.0, far), UgvSpec('ugv_2', 5.0, 5.0, near)]
+    trajs = {'uav_1': sim.trajectory,
+             'ugv_1': Trajectory(np.array([3600.0, 4600.0]), np.array([far, far])),
+             'ugv_2': Trajectory(np.array([3600.0, 4600.0]), np.array([near, near]))}
+    o = PlusOptions(closing_s=(600.0,), closers_per_uav=(1,))
+    scorer = PlanScorer(ev, 4600.0)
+    out, rec = _closers(scorer, None, None, trajs, {'uav_1': 50.0}, {'uav_1': 30.0}, 1.5,
+                        ugvs, 4600.0, o)
+    assert rec['chosen'] is not None
+    (m, n), = rec['chosen']['ugvs'].items()
+    assert m == 'ugv_2' and n == 'uav_1'  # the nearer UGV
+    assert rec['tried'][1]['score'] > rec['tried'][0]['score']
+    # Before leaving, the closer is where it was; afterwards it heads for the UAV.
+    assert_allclose(out['ugv_2'].position_at(3999.0), near)
+    ts = np.arange(4400.0, 4600.0, 10.0)
+    u = sim.trajectory.position_at(ts)
+    d_new = np.hypot(*(u - out['ugv_2'].position_at(ts)).T)
+    d_old = np.hypot(*(u - np.asarray(near)).T)
+    assert np.mean(d_new) < 0.5 * np.mean(d_old)
+    assert out['ugv_1'] is trajs['ugv_1']

@@ -78,6 +78,9 @@ class PlusOptions(TeamPlanOptions):
     dtheta_rad: float = TWO_PI / 60
     effort_bin_pct: float = 2.0
     min_band_pct: float = 0.5
+    closing_s: tuple = (300.0, 600.0, 1200.0, 1800.0)
+    closers_per_uav: tuple = (1, 2, 3, 5)
+    closer_window_s: float = 240.0
 
     def validate(self):
         def bad(key, problem):
@@ -162,14 +165,23 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
                          max_cycles: int = 100_000) -> list[SerpentineResult]:
     """Fly every :class:`SerpentineSpec` (vectorised over the specs; see the class).
 
-    The specs advance in lockstep, one lane per cycle: a *move* step (to the next lane's
-    percentile; or, when the band of the sector is done, to the entry of the next sector: no
-    move when it is adjacent, a straight transit otherwise; or, when the sweep ended on the
-    far edge, nowhere, and the lane that follows is flown back to the edge shared with the next
-    sector), then ``K`` lane steps of equal bearing across the sector (``K`` from the widest
-    sector and ``dtheta_rad``).  Every step is eq. 11: the UAV flies straight at full speed
-    to intercept the propagating curve point it aims at, solved exactly by
-    :meth:`CurveOps.intercept_time`."""
+    The specs advance in lockstep, one lane per cycle.  A sector is crossed in ``K`` lane
+    steps of equal bearing (``K`` from the widest sector and ``dtheta_rad``), so a lane is
+    ``K + 1`` points at fixed bearings of the sector, each with its own percentile.  A cycle
+    is a *move* step, then the lane:
+
+    * the move: to the next lane, whose percentile at each of the ``K + 1`` bearings is the
+      previous lane's there plus ``spacing`` footprint widths (:func:`band_width_pct` at that
+      bearing, percentile and the current time; clipped to the band), so that consecutive
+      lanes abut all along the sector on the moving distribution; or, when the band of the
+      sector is done, to the entry of the next sector (no move when it is adjacent, a
+      straight transit otherwise), whose first lane keeps the percentile reached; or, when
+      the band ended on the far edge, nowhere: the lane that follows is flown back to the
+      edge shared with the next sector;
+    * the lane: ``K`` steps across the sector, away from the edge the UAV is on.
+
+    Every step is eq. 11: the UAV flies straight at full speed to intercept the propagating
+    curve point it aims at, solved exactly by :meth:`CurveOps.intercept_time`."""
     ops = ops_for(curves)
     L = len(specs)
     if L == 0:
@@ -202,6 +214,7 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
     if np.any(kap <= 0) or np.any(rad <= 0):
         raise ValueError('SerpentineSpec: spacing and radius_m must be positive')
     K = max(1, int(math.ceil(float(np.max(sec[:, :, 1] - sec[:, :, 0])) / dtheta_rad - 1e-9)))
+    frac_k = np.arange(K + 1) / K
     rows_ = np.arange(L)
     x = np.array([float(sp.start_xy[0]) for sp in specs])
     y = np.array([float(sp.start_xy[1]) for sp in specs])
@@ -209,8 +222,10 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
     s_idx = np.zeros(L, np.intp)
     lo, hi = sec[:, 0, 0].copy(), sec[:, 0, 1].copy()
     th = np.where(prog > 0, lo, hi)  # the entry edge of the first sector
-    P = a.copy()
+    P = a.copy()                                 # percentile where the UAV is
+    LP = np.repeat(a[:, None], K + 1, axis=1)    # the current lane, at the sector's bearings
     d_p = np.ones(L)
+    w_last = np.zeros(L)  # mean footprint width (percent) of the last lane step
     started = np.zeros(L, bool)
     closing = np.zeros(L, bool)
     passes = np.zeros(L, np.intp)
@@ -236,9 +251,14 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
             x[j], y[j], t[j] = x1, y1, t1
         th[idx], P[idx] = th1, p1
 
+    def grid_index(j):
+        """Index of the UAV's bearing on the lane grid of its sector (0: ``lo``)."""
+        u = np.mod(th[j] - lo[j] + 1e-9, TWO_PI) / np.maximum(hi[j] - lo[j], 1e-12)
+        return np.clip(np.rint(u * K).astype(np.intp), 0, K)
+
     def finish(idx):
-        frac = np.clip(np.where(d_p[idx] > 0, P[idx] - a[idx], b[idx] - P[idx])
-                       / (b[idx] - a[idx]), 0.0, 1.0)
+        frac = np.clip(np.where(d_p[idx] > 0, LP[idx].mean(axis=1) - a[idx],
+                                b[idx] - LP[idx].mean(axis=1)) / (b[idx] - a[idx]), 0.0, 1.0)
         progress_end[idx] = np.where(
             passes[idx] > 0,
             1.0 + (t_end[idx] - t_first[idx]) / np.maximum(t_end[idx] - t_beg[idx], 1e-9),
@@ -257,11 +277,22 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
         st = np.flatnonzero(started[A_] & ~was_closing)
         if st.size:
             j = A_[st]
-            w = band_width_pct(ops, th[j], t[j], P[j], rad[j])
-            pn = P[j] + d_p[j] * kap[j] * w
-            inside = np.where(d_p[j] > 0, pn <= b[j], pn >= a[j])
-            p1[st[inside]] = pn[inside]
-            out = st[~inside]
+            # Done when the lane lies, on average over the sector, within half a lane of
+            # the band's edge (the last lanes would mostly sweep what is already swept).
+            gap = np.where(d_p[j, None] > 0, b[j, None] - LP[j], LP[j] - a[j, None]).mean(axis=1)
+            done = gap <= 0.5 * kap[j] * w_last[j] + 1e-9
+            go = st[~done]
+            if go.size:
+                jg = A_[go]
+                thg = lo[jg, None] + (hi[jg] - lo[jg])[:, None] * frac_k[None, :]
+                tg = np.repeat(t[jg], K + 1)
+                w = band_width_pct(ops, thg.reshape(-1), tg, LP[jg].reshape(-1),
+                                   np.repeat(rad[jg], K + 1)).reshape(jg.size, K + 1)
+                LP[jg] = np.clip(LP[jg] + d_p[jg, None] * kap[jg, None] * w,
+                                 a[jg, None], b[jg, None])
+                w_last[jg] = w.mean(axis=1)
+                p1[go] = LP[jg, grid_index(jg)]
+            out = st[done]
             if out.size:
                 jo = A_[out]
                 shared = np.where(prog[jo] > 0, hi[jo], lo[jo])
@@ -285,6 +316,7 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
                 s_idx[jg] = s_new
                 lo[jg], hi[jg] = sec[jg, s_new, 0], sec[jg, s_new, 1]
                 d_p[jg] *= -1.0
+            LP[j] = P[j, None]  # the next sector's first lane: the percentile reached
             entry = np.where(prog[j] > 0, lo[j], hi[j])
             gap = np.abs(np.mod(entry - th[j] + math.pi, TWO_PI) - math.pi)
             adjacent = go & (gap < 1e-9)
@@ -303,7 +335,8 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
             if not live.any():
                 break
             j = A_[live]
-            move(j, (th0 + (th_end - th0) * (k / K))[live], P[j], 0.0)
+            g = np.where(at_lo[live], k, K - k)
+            move(j, (th0 + (th_end - th0) * (k / K))[live], LP[j, g], 0.0)
         done = t[A_] >= t_end[A_]
         if done.any():
             finish(A_[done])
@@ -531,6 +564,75 @@ def sketch_rides(curves, starts, t0_s: float, t_end_s: float, pcts, bearings, sp
 
 
 # ---------------------------------------------------------------------------------------------
+# UGVs that close on a UAV at the end of the search
+
+def uav_centroid(traj: Trajectory, window_s: float):
+    """``goal(t)``: the mean planned position of a UAV over ``[t, t + window_s]`` (where it
+    will be finding targets next), sampled every 10 s."""
+    def goal(t):
+        ts = float(t) + np.linspace(0.0, float(window_s), max(2, int(window_s // 10) + 1))
+        return traj.position_at(np.minimum(ts, traj.t_end)).mean(axis=0)
+    return goal
+
+
+def pursue(terrain, start_xy, t0_s: float, t_end_s: float, speed_mps: float, goal, *,
+           step_s: float = 20.0, grids=None) -> Trajectory:
+    """A UGV's path from ``start_xy`` at ``t0_s`` that keeps heading for the moving point
+    ``goal(t)`` until ``t_end_s``: straight steps of ``step_s`` at ``speed_mps`` on flat open
+    ground (stopping on the point); elsewhere, every ``step_s`` the fastest grid path
+    (:class:`.gridpath.GridPlanner`: the terrain's speed factors, no obstacle crossed) to
+    ``goal(t + step_s)``, followed for ``step_s``."""
+    p = np.array([float(start_xy[0]), float(start_xy[1])])
+    t = float(t0_s)
+    ts, xs = [t], [p.copy()]
+    flat = terrain is None or terrain.is_flat
+    if not flat and grids is None:
+        from .ugv import ApproachGrids
+        grids = ApproachGrids(terrain)
+    while t < t_end_s - 1e-9:
+        dt = min(step_s, t_end_s - t)
+        g = np.asarray(goal(t + dt), float)
+        if flat:
+            d = g - p
+            n = float(np.hypot(*d))
+            if n > 1e-6:
+                p = p + d * min(1.0, speed_mps * dt / n)
+            t += dt
+            ts.append(t)
+            xs.append(p.copy())
+            continue
+        m = 1500.0
+        box = (min(p[0], g[0]) - m, max(p[0], g[0]) + m, min(p[1], g[1]) - m,
+               max(p[1], g[1]) + m)
+        try:
+            xy, tt = grids.grid(speed_mps, box).path(p, g)
+        except ValueError:  # the goal is walled off: wait
+            xy, tt = p[None], np.zeros(1)
+        if tt.size < 2 or tt[-1] <= 1e-9:
+            t += dt
+            ts.append(t)
+            xs.append(p.copy())
+            continue
+        cut = min(dt, float(tt[-1]))
+        inside = tt < cut - 1e-9
+        seg_t = np.concatenate([tt[inside], [cut]])
+        seg_xy = np.concatenate([xy[inside], [np.array([np.interp(cut, tt, xy[:, 0]),
+                                                       np.interp(cut, tt, xy[:, 1])])]])
+        ts += list(t + seg_t[1:])
+        xs += list(seg_xy[1:])
+        p = seg_xy[-1].copy()
+        t += cut
+        if cut < dt - 1e-9:  # arrived early: wait there for the rest of the step
+            t += dt - cut
+            ts.append(t)
+            xs.append(p.copy())
+    T = np.asarray(ts)
+    X = np.asarray(xs)
+    keep = np.concatenate([[True], np.diff(T) > 1e-6])
+    return Trajectory(T[keep], X[keep])
+
+
+# ---------------------------------------------------------------------------------------------
 # UAV sectors
 
 def uav_groups(curves, uavs, positions, t0_s: float, a_pct: float, n_sectors: int):
@@ -599,6 +701,59 @@ def uav_groups(curves, uavs, positions, t0_s: float, a_pct: float, n_sectors: in
 
 # ---------------------------------------------------------------------------------------------
 # The planner
+
+def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max, ugvs,
+             t_end, o):
+    """UGVs that leave their curves ``closing_s`` before the end and stay near a UAV
+    (:func:`pursue` of :func:`uav_centroid`), so that its last finds are confirmed in time.
+    Among ``closing_s`` x ``closers_per_uav`` (and none), the choice that finds the most
+    model samples.  Returns the trajectories and a record of the choice."""
+    uavs = list(uav_speeds)
+    t_u = np.min(np.stack([scorer.uav_times(trajectories[n], uav_radii[n], uav_speeds[n],
+                                            vt_max) for n in uavs]), axis=0)
+    names = [u.name for u in ugvs]
+    speed = {u.name: u.speed_mps for u in ugvs}
+    radius = {u.name: u.radius_m for u in ugvs}
+
+    def score(trs):
+        tr = [trs[n] for n in names]
+        gt = scorer.ugv_times(tr, [radius[n] for n in names])
+        return scorer.team_score(t_u, gt, tr, [speed[n] for n in names])
+
+    best = (score(trajectories), None, trajectories)
+    tried = [{'closing_s': 0.0, 'per_uav': 0, 'score': round(best[0], 4)}]
+    for tc in o.closing_s:
+        t_c = t_end - float(tc)
+        if t_c <= scorer.ev.times[0]:
+            continue
+        goals = {n: uav_centroid(trajectories[n], o.closer_window_s) for n in uavs}
+        for k in o.closers_per_uav:
+            if k * len(uavs) > len(names) or k <= 0:
+                continue
+            trs = dict(trajectories)
+            free = list(names)
+            chosen = {}
+            for _ in range(k):
+                for n in uavs:
+                    g = goals[n](t_c)
+                    d = [math.hypot(*(trajectories[m].position_at(t_c) - g)) / speed[m]
+                         for m in free]
+                    m = free.pop(int(np.argmin(d)))
+                    chosen[m] = n
+            for m, n in chosen.items():
+                tail = pursue(terrain, trajectories[m].position_at(t_c), t_c, t_end,
+                              speed[m], goals[n], step_s=o.ugv_step_s, grids=grids)
+                head = trajectories[m]
+                keep = head.t < t_c - 1e-9
+                trs[m] = Trajectory(np.concatenate([head.t[keep], tail.t]),
+                                    np.concatenate([head.xy[keep], tail.xy]))
+            sc = score(trs)
+            tried.append({'closing_s': float(tc), 'per_uav': int(k), 'score': round(sc, 4)})
+            if sc > best[0]:
+                best = (sc, {'closing_s': float(tc), 'per_uav': int(k),
+                             'ugvs': dict(chosen)}, trs)
+    return best[2], {'chosen': best[1], 'tried': tried}
+
 
 def _band_ends(curves, a, t0, t_end, t_mid, sweep_m2_s, etas, min_band):
     """UAV band ends ``b`` for start ``a`` at the sweep efficiencies ``etas``: the band's
@@ -677,37 +832,59 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     cands = []
     if uavs:
         sweep = sum(2.0 * r * v / o.lane_spacing for _, v, r in uavs)
-        specs, owner = [], []
+        spd = {name: v for name, v, _ in uavs}
+        rad = {name: r for name, _, r in uavs}
+        groups = {}
+
+        def fly(bands):
+            """Serpentine candidates for the ``(a, b)`` bands, flown together, scored."""
+            specs, owner = [], []
+            for a, b in bands:
+                for name, v, r in uavs:
+                    sec, prog = groups[a][name]
+                    specs.append(SerpentineSpec(s.positions[name], t0, t_end, v, r, (a, b),
+                                                sec, prog, o.lane_spacing))
+                    owner.append((a, b, name))
+            by = {}
+            for (a, b, name), sim in zip(owner, simulate_serpentines(
+                    curves, specs, dtheta_rad=o.dtheta_rad)):
+                by.setdefault((a, b), {})[name] = sim
+            out = []
+            for (a, b), team in by.items():
+                t_u = np.min(np.stack([scorer.uav_times(team[n].trajectory, rad[n], spd[n],
+                                                        vt_max) for n in team]), axis=0)
+                out.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u,
+                            'uav_score': float(np.sum(scorer.w * (t_u <= t_end))
+                                               / scorer.w.sum()),
+                            'progress': max(sim.progress for sim in team.values())})
+            return out
+
+        first = []
         for a in sorted(set(float(x) for x in o.band_starts_pct)):
             bs = _band_ends(curves, a, t0, t_end, t_mid, sweep, (0.8, 0.9, 1.0, 1.1),
                             o.min_band_pct)
             bs = sorted(set(round(float(b), 2) for b in bs if b > a))
             rho = float(curves.mean_radius(t_mid, 0.5 * (a + bs[-1])))
             n_sec = max(len(uavs), int(round(TWO_PI * rho / o.lane_length_m)))
-            groups = uav_groups(curves, uavs, s.positions, t0, a, n_sec)
-            for b in bs:
-                for name, v, r in uavs:
-                    sec, prog = groups[name]
-                    specs.append(SerpentineSpec(s.positions[name], t0, t_end, v, r, (a, b),
-                                                sec, prog, o.lane_spacing))
-                    owner.append((a, b, name))
-        sims = simulate_serpentines(curves, specs, dtheta_rad=o.dtheta_rad)
-        by = {}
-        for (a, b, name), sim in zip(owner, sims):
-            by.setdefault((a, b), {})[name] = sim
-        spd = {name: v for name, v, _ in uavs}
-        rad = {name: r for name, _, r in uavs}
-        for (a, b), team in by.items():
-            ts = {n: scorer.uav_times(team[n].trajectory, rad[n], spd[n], vt_max) for n in team}
-            t_u = np.min(np.stack(list(ts.values())), axis=0)
-            cands.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u,
-                          'uav_score': float(np.sum(scorer.w * (t_u <= t_end)) / scorer.w.sum()),
-                          'progress': max(sim.progress for sim in team.values())})
-        # Per band start, the narrowest band the UAVs do not finish before t_end (a sweep
-        # that ends early starts over on ground it has just swept; one that ends far short
-        # leaves sectors unswept); else the widest tried.
+            groups[a] = uav_groups(curves, uavs, s.positions, t0, a, n_sec)
+            first += [(a, b) for b in bs]
+        cands = fly(first)
+        # Per band start, the band end at which the first pass ends at t_end (a sweep that
+        # ends early starts over on ground it has just swept; one that ends short leaves
+        # sectors unswept): interpolated between the ends tried that bracket it, and flown.
+        more = []
+        for a in sorted(groups):
+            mine = sorted((c for c in cands if c['a'] == a), key=lambda c: c['b'])
+            for c0, c1 in zip(mine, mine[1:]):
+                p0, p1 = c0['progress'], c1['progress']
+                if p0 > 1.0 >= p1 and p0 - p1 > 1e-6:
+                    b = c0['b'] + (c1['b'] - c0['b']) * (p0 - 0.995) / (p0 - p1)
+                    if c0['b'] + 0.05 < b < c1['b'] - 0.05:
+                        more.append((a, round(float(b), 2)))
+        if more:
+            cands += fly(more)
         best_b = {}
-        for a in sorted(set(c['a'] for c in cands)):
+        for a in sorted(groups):
             mine = [c for c in cands if c['a'] == a]
             fit = [c for c in mine if c['progress'] <= 1.0]
             best_b[a] = (max(fit, key=lambda c: c['progress']) if fit
@@ -782,6 +959,10 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                 failed.append(u.name)
                 info['messages'][u.name] = r.message
         info['ugv_curves'] = {'curves_pct': list(pcts), 'per_curve': list(counts)}
+        if best['sims'] and ok:
+            trajectories, info['closers'] = _closers(
+                scorer, terrain, grids, trajectories, {n: spd[n] for n in best['sims']},
+                {n: rad[n] for n in best['sims']}, vt_max, ugvs, t_end, o)
     info['timings_s']['final'] = time.perf_counter() - t3
     info['timings_s']['total'] = time.perf_counter() - clock
     if best['a'] is not None:
