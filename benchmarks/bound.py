@@ -1,7 +1,7 @@
 """A space-time upper bound on what any search by a scenario's team can find.
 
-Usage: .venv/bin/python benchmarks/bound.py [scenario ...] [--ugv-radius M ...] [--n N]
-       [--test-n M] [--cell-m C ...] [--slot-s S ...] [--json FILE]
+Usage: .venv/bin/python benchmarks/bound.py [scenario ...] [--ugv-radius M ...] [--n N ...]
+       [--test-n M] [--cell-m C ...] [--slot-s S ...] [--no-parts] [--json FILE]
 
 Over ``N`` sampled paths of the scenario's lost-person model (a stream of their own,
 independent of the planners' samples and of the targets a comparison meets), an LP
@@ -33,8 +33,8 @@ The two close in on the true value as ``N`` grows: both are printed (``bound`` a
 ``holdout``), and the bound is only as trustworthy as their gap is small.  Joint
 identification and the vehicles' need to fly continuous paths are relaxed away.
 
-The figures print as one line per scenario, UGV radius, cell and slot; ``--json`` also
-writes them.
+The figures print as one line per scenario, UGV radius, slot, cell and ``N`` (several
+values of each make the convergence study); ``--json`` also writes them, after every line.
 """
 
 from __future__ import annotations
@@ -160,7 +160,7 @@ class SpaceTimeLP:
                        shape=(row, nx + n)).tocsr()
         b = np.concatenate([np.zeros(n), np.ones(row - n)])
         c = np.concatenate([np.zeros(nx), -np.ones(n) / n])
-        res = linprog(c, A_ub=A, b_ub=b, bounds=(0.0, 1.0), method='highs')
+        res = linprog(c, A_ub=A, b_ub=b, bounds=(0.0, 1.0), method='highs-ipm')
         if res.status != 0:
             raise RuntimeError(f'linprog: {res.message}')
         off = 0
@@ -236,7 +236,8 @@ def main(argv=None):
     ap.add_argument('scenarios', nargs='*', default=['table1', 'table3'])
     ap.add_argument('--ugv-radius', type=float, nargs='*', default=None,
                     help="UGV radii to bound (default: the scenario's sweep, else its own)")
-    ap.add_argument('--n', type=int, default=20000, help='paths the LP is solved on')
+    ap.add_argument('--n', type=int, nargs='+', default=[20000],
+                    help='paths the LP is solved on')
     ap.add_argument('--test-n', type=int, default=20000, help='independent paths it is scored on')
     ap.add_argument('--cell-m', type=float, nargs='+', default=[200.0])
     ap.add_argument('--slot-s', type=float, nargs='+', default=[120.0])
@@ -245,9 +246,9 @@ def main(argv=None):
     ap.add_argument('--no-parts', action='store_true', help='skip the UAV-only and UGV-only LPs')
     ap.add_argument('--json', default=None)
     args = ap.parse_args(argv)
-    for key in ('n', 'test_n'):
-        if getattr(args, key) < (1 if key == 'n' else 0):
-            ap.error(f'--{key.replace("_", "-")}: must be positive, got {getattr(args, key)}')
+    if min(args.n) < 1 or args.test_n < 0:
+        ap.error(f'--n: must be positive and --test-n not negative, got {args.n}, '
+                 f'{args.test_n}')
     if min(args.cell_m) <= 0 or min(args.slot_s) <= 0:
         ap.error('--cell-m and --slot-s: must be positive')
     rows = []
@@ -258,22 +259,23 @@ def main(argv=None):
             ctx = mission_context(name, r)
             for slot in args.slot_s:
                 for cell in args.cell_m:
-                    rec = space_time_bound(ctx.scenario, ctx.curves, ctx.terrain, n=args.n,
-                                           test_n=args.test_n, cell_m=cell, slot_s=slot,
-                                           relative=not args.no_relative,
-                                           parts=not args.no_parts)
-                    rows.append(rec)
-                    ho = 'n/a' if rec['holdout'] is None else f"{rec['holdout']:.3f}"
-                    parts = ('' if args.no_parts else
-                             f"  UAVs alone {rec['uav_only']:.3f}  UGVs alone "
-                             f"{rec['ugv_only']:.3f}")
-                    print(f"{name:11s} r_ugv {rec['ugv_radius_m']!s:>5}  cell {cell:5g} m  "
-                          f"slot {slot:4g} s  n {args.n}  bound {rec['bound']:.3f}  holdout "
-                          f"{ho}{parts}  ({rec['variables']} cells x slots, "
-                          f"{rec['seconds']} s)", flush=True)
-                    if args.json:
-                        with open(args.json, 'w') as f:
-                            json.dump(rows, f, indent=1)
+                    for n in args.n:
+                        rec = space_time_bound(ctx.scenario, ctx.curves, ctx.terrain, n=n,
+                                               test_n=args.test_n, cell_m=cell, slot_s=slot,
+                                               relative=not args.no_relative,
+                                               parts=not args.no_parts)
+                        rows.append(rec)
+                        ho = 'n/a' if rec['holdout'] is None else f"{rec['holdout']:.3f}"
+                        parts = ('' if args.no_parts else
+                                 f"  UAVs alone {rec['uav_only']:.3f}  UGVs alone "
+                                 f"{rec['ugv_only']:.3f}")
+                        print(f"{name:11s} r_ugv {rec['ugv_radius_m']!s:>5}  slot {slot:4g} s  "
+                              f"cell {cell:5g} m  n {n:6d}  bound {rec['bound']:.3f}  holdout "
+                              f"{ho}{parts}  ({rec['variables']} cells x slots, "
+                              f"{rec['seconds']} s)", flush=True)
+                        if args.json:
+                            with open(args.json, 'w') as f:
+                                json.dump(rows, f, indent=1)
 
 
 if __name__ == '__main__':

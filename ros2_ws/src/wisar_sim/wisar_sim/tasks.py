@@ -34,8 +34,8 @@ HOW_UGV_ONLY = 'ugv_only'
 class MethodVariant:
     """A method of the comparison that is one of the planners' methods (``base``) with other
     planner options: ``options`` are keyword arguments of the base method's options
-    dataclass (``TeamPlanOptions``, ``Am1Options``, ``Am2Options``).  The vehicles behave as
-    in ``base``; the initial plan and every re-plan use the options."""
+    dataclass (``TeamPlanOptions``, ``Am1Options``, ``Am2Options``, ``PlusOptions``).  The
+    vehicles behave as in ``base``; the initial plan and every re-plan use the options."""
 
     base: str
     options: tuple  # ((name, value), ...)
@@ -89,6 +89,8 @@ class VariantPlanner:
             from wisar_coordinator.planning.am1 import Am1Options as cls
         elif self.variant.base == 'am2':
             from wisar_coordinator.planning.am2 import Am2Options as cls
+        elif self.variant.base == 'proposed_plus':
+            from wisar_coordinator.planning.plus import PlusOptions as cls
         return cls(**dict(self.variant.options))
 
     def __call__(self, scenario, curves, terrain, *, method, **kw):

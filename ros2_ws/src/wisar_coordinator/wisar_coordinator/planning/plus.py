@@ -702,6 +702,31 @@ def uav_groups(curves, uavs, positions, t0_s: float, a_pct: float, n_sectors: in
 # ---------------------------------------------------------------------------------------------
 # The planner
 
+def _closer_confirms(scorer, cand, closing_s, window_s, ugv_speed):
+    """``(N,)`` bool: samples a UAV of candidate ``cand`` (its ``sims`` and per-UAV first
+    sightings ``uav_each``) sees first within ``closing_s`` of the end that a UGV at that
+    UAV's :func:`uav_centroid` would confirm by the end."""
+    t_end = scorer.t_end
+    out = np.zeros(scorer.ev.n, bool)
+    late = np.isfinite(cand['uav_t']) & (cand['uav_t'] >= t_end - closing_s) & (
+        cand['uav_t'] <= t_end)
+    if not late.any():
+        return out
+    offs = np.linspace(0.0, float(window_s), max(2, int(window_s // 10) + 1))
+    for n, sim in cand['sims'].items():
+        tu = cand['uav_each'][n]
+        i = np.flatnonzero(late & (tu <= cand['uav_t'] + 1e-9))
+        if i.size == 0:
+            continue
+        ta = tu[i]
+        g = sim.trajectory.position_at(np.minimum(ta[:, None] + offs[None, :],
+                                                  sim.trajectory.t_end)).mean(axis=1)
+        pos = scorer._sample_at(i, ta)
+        d = np.hypot(*(g - pos).T) / float(ugv_speed)
+        out[i] |= ta + scorer.eta_factor * d + scorer.eta_extra_s <= t_end
+    return out
+
+
 def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max, ugvs,
              t_end, o):
     """UGVs that leave their curves ``closing_s`` before the end and stay near a UAV
@@ -851,9 +876,10 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                 by.setdefault((a, b), {})[name] = sim
             out = []
             for (a, b), team in by.items():
-                t_u = np.min(np.stack([scorer.uav_times(team[n].trajectory, rad[n], spd[n],
-                                                        vt_max) for n in team]), axis=0)
-                out.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u,
+                each = {n: scorer.uav_times(team[n].trajectory, rad[n], spd[n], vt_max)
+                        for n in team}
+                t_u = np.min(np.stack(list(each.values())), axis=0)
+                out.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u, 'uav_each': each,
                             'uav_score': float(np.sum(scorer.w * (t_u <= t_end))
                                                / scorer.w.sum()),
                             'progress': max(sim.progress for sim in team.values())})
@@ -919,6 +945,12 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
             cols = np.flatnonzero(ref == ci)
             c['found'] = scorer.team_found(c['uav_t'], gt[:, cols], [rides[j] for j in cols],
                                            [lanes[j][0].speed_mps for j in cols])
+            if c['sims'] and len(ugvs) >= len(uavs) and o.closing_s:
+                # The closers the final plan may add (_closers): a UAV's late find counts
+                # when a UGV at the UAV's centroid would confirm it.
+                c['found'] |= _closer_confirms(scorer, c, max(o.closing_s),
+                                               o.closer_window_s,
+                                               min(u.speed_mps for u in ugvs))
         else:
             c['found'] = c['uav_t'] <= t_end
         c['score'] = float(np.sum(scorer.w * c['found']) / wsum)
