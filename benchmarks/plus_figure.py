@@ -108,7 +108,8 @@ def figure(by, bound, out):
             vals = [d['runs'][(m, r)]['total'] if (m, r) in d['runs'] else np.nan
                     for r in radii]
             pos = x + (k - (len(methods) - 1) / 2) * w
-            ax.bar(pos, vals, w * 0.9, color=COLOURS[m], label=m)
+            bars = ax.bar(pos, vals, w * 0.9, color=COLOURS[m], label=m)
+            ax.bar_label(bars, fmt='%d', fontsize=6, padding=1)
             if paper is not None and m in paper.counts['total']:
                 pv = [paper.counts['total'][m][paper.column(30.0, r)] * d['targets'] / 1000.0
                       for r in radii]

@@ -53,6 +53,8 @@ UAVB = 'wisar_agents/uav.py'
 GUI = 'wisar_agents/guidance.py'
 SPI = 'wisar_coordinator/planning/spiral.py'
 AM1 = 'wisar_coordinator/planning/am1.py'
+PLUS = 'wisar_coordinator/planning/plus.py'
+SCN = 'wisar_msgs_py/scenario.py'
 
 T_UAV = ['tests/test_planning_uav.py']
 T_UGV = ['tests/test_planning_ugv.py']
@@ -64,6 +66,8 @@ T_GUI = ['tests/test_guidance.py']
 T_MOT = ['tests/test_motion.py']
 T_ISO = ['tests/test_isoprob.py']
 T_COV = ['tests/test_coverage.py']
+T_PLUS = ['tests/test_planning_plus.py']
+T_PLUS_TOOLS = ['tests/test_plus_tools.py']
 
 
 @dataclass
@@ -240,6 +244,33 @@ SEEDS = [
     Seed('am1-spacing-r', 'AM-1 (Sec. 5.2)', 'spiral turns r apart, not one footprint 2 r', AM1,
          one('pts = spiral_points(lkp, inner, R_i, 2.0 * v.radius_m * o.spacing_factor)',
              'pts = spiral_points(lkp, inner, R_i, v.radius_m * o.spacing_factor)'), T_TEAM),
+    # ---- proposed_plus
+    Seed('plus-stone-unclipped', 'proposed_plus (Stone)', 'effort ln(g / lambda) not clipped '
+         'at 0', PLUS, one('phi[ok] = np.maximum(lg - log_lam, 0.0)', 'phi[ok] = lg - log_lam'),
+         T_PLUS),
+    Seed('plus-stone-mass', 'proposed_plus (Stone)', 'allocation by mass, not mass per area',
+         PLUS, one('g = m[ok] / A[ok]', 'g = m[ok]'), T_PLUS),
+    Seed('plus-lanes-double', 'proposed_plus (UAVs)', 'serpentine lanes two footprints apart',
+         PLUS, one('LP[jg] + d_p[jg, None] * kap[jg, None] * w,',
+                   'LP[jg] + d_p[jg, None] * kap[jg, None] * 2.0 * w,'), T_PLUS),
+    Seed('plus-uav-overspeed', 'proposed_plus (UAVs)', 'serpentine steps flown at 1.2 v', PLUS,
+         one('dt, r1 = ops.intercept_time(th1, p1, x[idx], y[idx], t[idx], v[idx],',
+             'dt, r1 = ops.intercept_time(th1, p1, x[idx], y[idx], t[idx], 1.2 * v[idx],'),
+         T_PLUS),
+    Seed('plus-closers-never', 'proposed_plus (UGVs)', 'closing UGVs never chosen', PLUS,
+         one('            if sc > best[0]:', '            if False:'), T_PLUS),
+    Seed('plus-closer-eta-straight', 'proposed_plus (scores)', "candidates count a closer's "
+         'straight-line time, not twice it', PLUS,
+         one('out[i] |= ta + scorer.eta_factor * d + scorer.eta_extra_s <= t_end',
+             'out[i] |= ta + d + scorer.eta_extra_s <= t_end'), T_PLUS),
+    Seed('plus-choice-far', 'proposed_plus (joint choice)', 'the plan chosen among the '
+         'candidates more than a standard error below the best', PLUS,
+         one("near = [c for c in cands if top['score'] - c['score'] <= math.sqrt(",
+             "near = [c for c in cands if top['score'] - c['score'] > math.sqrt("), T_PLUS),
+    Seed('plus-not-a-method', 'proposed_plus (tools)', 'the method missing from the names a '
+         'scenario or tool accepts', SCN,
+         one("METHODS = ('proposed', 'am1', 'am2', 'proposed_plus')",
+             "METHODS = ('proposed', 'am1', 'am2')"), T_PLUS_TOOLS),
 ]
 
 

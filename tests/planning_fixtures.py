@@ -35,3 +35,18 @@ def curve_normal(curves, theta, t, p, h=1e-4):
     tx, ty = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
     n = np.hypot(tx, ty)
     return ty / n, -tx / n
+
+
+#: A short scenario on small flat ground (a YAML document as a dict) for the command-line
+#: tools' tests: one UAV, two UGVs on the 30 and 70 % curves, 600 s of search.
+SMALL_SCENARIO = {
+    'name': 'cli_small', 'seed': 4,
+    'time': {'start_s': 3600, 'end_s': 4200, 'step_s': 1.0},
+    'target': {'speed_mean_mps': 0.7, 'speed_std_mps': 0.23, 'sigma_theta_rad': 1.047,
+               'd_max_m': 100},
+    'terrain': {'kind': 'flat', 'size_m': 12000, 'resolution_m': 40},
+    'curves': {'samples': 2000, 'bearings': 90, 'percentiles': 21, 'dt_s': 120},
+    'team': {'uavs': {'count': 1, 'speed_mps': 50, 'radius_m': 30},
+             'ugvs': {'count': 2, 'speed_mps': 5, 'radius_m': 5, 'curves_pct': [30, 70],
+                      'per_curve': [1, 1]}},
+}

@@ -8,19 +8,10 @@ matplotlib.use('Agg')
 
 import yaml  # noqa: E402
 
+from planning_fixtures import SMALL_SCENARIO  # noqa: E402
 from wisar_coordinator import plan_cli  # noqa: E402
 
-SCENARIO = {
-    'name': 'cli_small', 'seed': 4,
-    'time': {'start_s': 3600, 'end_s': 4200, 'step_s': 1.0},
-    'target': {'speed_mean_mps': 0.7, 'speed_std_mps': 0.23, 'sigma_theta_rad': 1.047,
-               'd_max_m': 100},
-    'terrain': {'kind': 'flat', 'size_m': 12000, 'resolution_m': 40},
-    'curves': {'samples': 2000, 'bearings': 90, 'percentiles': 21, 'dt_s': 120},
-    'team': {'uavs': {'count': 1, 'speed_mps': 50, 'radius_m': 30},
-             'ugvs': {'count': 2, 'speed_mps': 5, 'radius_m': 5, 'curves_pct': [30, 70],
-                      'per_curve': [1, 1]}},
-}
+SCENARIO = SMALL_SCENARIO
 
 
 def test_plan_tool_json_and_plot(tmp_path, capsys, monkeypatch):

@@ -304,6 +304,17 @@ def test_finds_more_than_the_paper_method_on_fixed_targets():
         res = run_targets(ctx, m, seeds)
         found[m] = sum(r.found for r in res)
     assert found['proposed_plus'] > found['proposed'] + 10, found
+    # The joint choice: the chosen candidate scores at most one paired standard error
+    # (sqrt(samples the two score differently) / N, unit weights) below the best, and the
+    # candidates differ by far more than that.
+    plan = ctx.team_plan('proposed_plus')
+    cands = plan.info['candidates']
+    scores = [c['score'] for c in cands]
+    n = PlusOptions().samples
+    assert max(scores) - min(scores) > 3.0 / math.sqrt(n)
+    chosen, = [c for c in cands if c['chosen']]
+    assert chosen['score'] == plan.info['score']
+    assert max(scores) - chosen['score'] <= math.sqrt(chosen['discordant']) / n + 1e-4
 
 
 # ------------------------------------------------------------------------------ closers
@@ -373,3 +384,32 @@ def test_closers_confirm_late_finds(curves):
     d_old = np.hypot(*(u - np.asarray(near)).T)
     assert np.mean(d_new) < 0.5 * np.mean(d_old)
     assert out['ugv_1'] is trajs['ugv_1']
+
+
+def test_candidate_scoring_counts_the_late_finds_closers_confirm(curves):
+    """A candidate's late UAV finds count when a UGV at the UAV's coming centroid (the
+    closers of the final plan) could reach them by the end: checked on samples still in
+    percentile against the same rule evaluated from a 1 s sampling of the UAV's path."""
+    from wisar_coordinator.planning.plus import _closer_confirms
+
+    rng = np.random.default_rng(9)
+    times = np.arange(3600.0, 4600.0 + 1e-9, 5.0)
+    th, p = rng.uniform(0.0, math.pi, 500), rng.uniform(30.0, 50.0, 500)
+    xy = curves.point(th[:, None], times[None, :], p[:, None])
+    scorer = PlanScorer(EvalSet(times, xy, np.ones(xy.shape[:2], bool)), 4600.0)
+    sim = simulate_serpentines(curves, [_spec(curves, t1=4600.0)])[0]
+    t_u = scorer.uav_times(sim.trajectory, 30.0, 50.0, 1.5)
+    cand = {'sims': {'uav_1': sim}, 'uav_t': t_u, 'uav_each': {'uav_1': t_u}}
+    got = _closer_confirms(scorer, cand, 600.0, 240.0, 5.0)
+    late = np.isfinite(t_u) & (t_u >= 4000.0)
+    assert not got[~late].any()
+    # Reference: the UAV's mean position over [t, t + 240] from 1 s samples; the target
+    # where it is at the sighting; ETA twice the straight line at 5 m/s plus 60 s.
+    ref = np.zeros_like(got)
+    for i in np.flatnonzero(late):
+        ts = np.minimum(t_u[i] + np.arange(0.0, 240.0 + 1e-9, 1.0), 4600.0)
+        g = sim.trajectory.position_at(ts).mean(axis=0)
+        pos = np.array([np.interp(t_u[i], times, xy[i, :, k]) for k in (0, 1)])
+        ref[i] = t_u[i] + 2.0 * np.hypot(*(g - pos)) / 5.0 + 60.0 <= 4600.0
+    assert 20 < ref.sum() < late.sum()  # some confirmed, some too late
+    assert np.mean(got[late] != ref[late]) < 0.03

@@ -568,10 +568,13 @@ def sketch_rides(curves, starts, t0_s: float, t_end_s: float, pcts, bearings, sp
 
 def uav_centroid(traj: Trajectory, window_s: float):
     """``goal(t)``: the mean planned position of a UAV over ``[t, t + window_s]`` (where it
-    will be finding targets next), sampled every 10 s."""
+    will be finding targets next), sampled every 10 s; ``t`` a time or an array of times
+    (shape ``t.shape + (2,)``)."""
+    offs = np.linspace(0.0, float(window_s), max(2, int(window_s // 10) + 1))
+
     def goal(t):
-        ts = float(t) + np.linspace(0.0, float(window_s), max(2, int(window_s // 10) + 1))
-        return traj.position_at(np.minimum(ts, traj.t_end)).mean(axis=0)
+        ts = np.asarray(t, float)[..., None] + offs
+        return traj.position_at(np.minimum(ts, traj.t_end)).mean(axis=-2)
     return goal
 
 
@@ -712,15 +715,13 @@ def _closer_confirms(scorer, cand, closing_s, window_s, ugv_speed):
         cand['uav_t'] <= t_end)
     if not late.any():
         return out
-    offs = np.linspace(0.0, float(window_s), max(2, int(window_s // 10) + 1))
     for n, sim in cand['sims'].items():
         tu = cand['uav_each'][n]
         i = np.flatnonzero(late & (tu <= cand['uav_t'] + 1e-9))
         if i.size == 0:
             continue
         ta = tu[i]
-        g = sim.trajectory.position_at(np.minimum(ta[:, None] + offs[None, :],
-                                                  sim.trajectory.t_end)).mean(axis=1)
+        g = uav_centroid(sim.trajectory, window_s)(ta)
         pos = scorer._sample_at(i, ta)
         d = np.hypot(*(g - pos).T) / float(ugv_speed)
         out[i] |= ta + scorer.eta_factor * d + scorer.eta_extra_s <= t_end
@@ -967,6 +968,8 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     info['candidates'] = [{'band_pct': (c['a'], c['b']), 'near_ugvs': c['n_near'],
                            'score': round(c['score'], 4),
                            'uav_score': round(c['uav_score'], 4),
+                           'discordant': int(np.sum(top['found'] != c['found'])),
+                           'chosen': c is best,
                            'ugv_curves_pct': c['ugv'][0]} for c in cands]
     info['timings_s']['ugv_allocation'] = time.perf_counter() - t2
 
