@@ -62,24 +62,30 @@ def _scenario_key(scenario) -> str:
     return hashlib.sha256(repr(dataclasses.replace(scenario, source='')).encode()).hexdigest()
 
 
-def write_context_cache(ctx, directory) -> pathlib.Path:
+def write_context_cache(ctx, directory, plan=None) -> pathlib.Path:
     """Write the terrain and curves of ``ctx`` where the team's nodes can map them in
     (``context_cache`` parameter): every node of a run then skips building them itself.
     The curves go as plain ``.npy`` (memory-mapped on load), the terrain as its own file
-    format; ``key`` ties them to the scenario."""
+    format; ``key`` ties them to the scenario.  ``plan``: the initial team plan of the
+    scenario's method (pickled), so that the coordinator need not compute it again."""
     d = pathlib.Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     for name in _CURVE_ARRAYS:
         np.save(d / f'curves_{name}.npy', np.asarray(getattr(ctx.curves, name)))
     if ctx.terrain is not None:
         ctx.terrain.save(d / 'terrain.npz')
+    if plan is not None:
+        import pickle
+        with open(d / 'plan.pkl', 'wb') as f:
+            pickle.dump(plan, f, protocol=pickle.HIGHEST_PROTOCOL)
     (d / 'key').write_text(_scenario_key(ctx.scenario))
     return d
 
 
 def load_context(settings, logger=None) -> MissionContext:
-    """The MissionContext of a node: its scenario, with the terrain and curves from the
-    run's ``context_cache`` when it holds this scenario's (else built as usual)."""
+    """The MissionContext of a node: its scenario, with the terrain and curves (and the
+    initial team plan, when the supervisor left it) from the run's ``context_cache`` when it
+    holds this scenario's (else built as usual)."""
     from wisar_coordinator.curves import IsoCurves
     from wisar_msgs_py.terrain import Terrain
     sc = settings.load_scenario()
@@ -93,8 +99,13 @@ def load_context(settings, logger=None) -> MissionContext:
             curves = IsoCurves(arrays['times_s'], arrays['percentiles'],
                                arrays['bearings_rad'], arrays['radius_m'], arrays['lkp'])
             terrain = Terrain.load(d / 'terrain.npz') if (d / 'terrain.npz').exists() else None
-            return MissionContext.from_scenario(sc, curves=curves, terrain=terrain)
-        except (OSError, ValueError) as exc:
+            ctx = MissionContext.from_scenario(sc, curves=curves, terrain=terrain)
+            if (d / 'plan.pkl').exists():
+                import pickle
+                with open(d / 'plan.pkl', 'rb') as f:
+                    ctx._cache[('plan', sc.method)] = pickle.load(f)
+            return ctx
+        except (OSError, ValueError, EOFError, ImportError, AttributeError) as exc:
             if logger is not None:
                 logger.warning(f'context_cache {cache}: not used ({exc})')
     return MissionContext.from_scenario(sc)
@@ -108,9 +119,6 @@ class CoordinatorNode(TeamNode):
         s = self.settings
         self.ctx = ctx if ctx is not None else load_context(s, self.get_logger())
         ctx = self.ctx
-        t0 = time.monotonic()
-        self.coord = Coordinator(ctx, method=ctx.method)
-        self.plan_s = time.monotonic() - t0
         self.names = [v.name for v in ctx.vehicles]
         self._order = {n: i for i, n in enumerate(self.names)}
         self._known = set(self.names)
@@ -150,6 +158,17 @@ class CoordinatorNode(TeamNode):
         # the world's readiness too: the initial batch must not go out before the world's
         # subscription has matched it (a volatile reader misses what came before its match)
         self.subscribe_heartbeat(T.WORLD_NODE, self._on_world_heartbeat)
+        # and the recorder's, when there is one: the initial batch must be in the bag too
+        self._awaited = set(self.names) | {T.WORLD_NODE}
+        if s.recorder:
+            self.subscribe_heartbeat(s.recorder, self._on_recorder_heartbeat)
+            self._awaited.add(s.recorder)
+        # The team plan last, every endpoint made: discovery and the peers' ready handshake
+        # go on (in the middleware's threads) while it is computed, and the heartbeat says
+        # busy meanwhile.
+        t0 = time.monotonic()
+        self.coord = Coordinator(ctx, method=ctx.method)
+        self.plan_s = time.monotonic() - t0
         self._t_created = time.monotonic()
         self.get_logger().info(f'coordinator: method {self.coord.method}, '
                                f'{len(self.names)} vehicles, team plan in {self.plan_s:.2f} s')
@@ -165,6 +184,10 @@ class CoordinatorNode(TeamNode):
             # a lost vehicle is back, idle, and its latest report (of the step its
             # heartbeat names) is in: where it is now is known
             self._rejoin.add(name)
+
+    def _on_recorder_heartbeat(self, name, info):
+        if info['ready']:  # awaited at the start, not watched: the search does not need it
+            self.ready_peers.add(name)
 
     def _on_world_heartbeat(self, name, info):
         if info['ready']:
@@ -194,18 +217,19 @@ class CoordinatorNode(TeamNode):
         return all(self.plan_pubs[v].get_subscription_count() >= 1
                    and self.target_pubs[v].get_subscription_count() >= 1
                    for v in self.names) and all(
-            sub.get_publisher_count() >= 1 for sub in self.sight_subs)
+            sub.get_publisher_count() >= 1 for sub in self.sight_subs) and (
+            self.recorder_matched())
 
     def on_tick(self):
         if not self.started:
             links = self._links_ready()
             self.ready = links
-            late = time.monotonic() - self._t_created > self.settings.startup_timeout_s
-            if (links and self.ready_peers >= set(self.names) | {T.WORLD_NODE}) or late:
+            late = (time.monotonic() - self._t_created > self.settings.startup_timeout_s
+                    and not self.working(self._awaited - self.ready_peers))
+            if (links and self.ready_peers >= self._awaited) or late:
                 self._start()
             return
-        for name in self.watch.expired():
-            self._lose(name)
+        self._lose(self.watch.expired())
         if self.world_watch.expired() and not self.coord.done:
             self.state = 'world_silent'
             self.get_logger().warning(
@@ -225,10 +249,11 @@ class CoordinatorNode(TeamNode):
         if time.monotonic() - began <= self.settings.step_timeout_s:
             return
         got = self.reports.get(self.k, {})
-        for n in self.names:
-            if self.coord.alive[n] and n not in got and self.watch.alive(n):
-                self.watch.mark_lost(n)
-                self._lose(n, reason='stalled')
+        stuck = [n for n in self.names
+                 if self.coord.alive[n] and n not in got and self.watch.alive(n)]
+        for n in stuck:
+            self.watch.mark_lost(n)
+        self._lose(stuck, reason='stalled')
 
     def _start(self):
         self.started = True
@@ -240,24 +265,29 @@ class CoordinatorNode(TeamNode):
         self._publish_batch(-1, self.ctx.t_start_s, self.ctx.time_of(0),
                             self.coord.initial_commands())
 
-    def _lose(self, name, reason='heartbeat'):
-        if name in self.lost_names or not self.coord.alive.get(name, False):
+    def _lose(self, names, reason='heartbeat'):
+        """Declare ``names`` lost together (one re-plan of the rest)."""
+        names = [n for n in names if n not in self.lost_names and self.coord.alive.get(n, False)]
+        if not names:
             return
-        self.get_logger().warning(
-            f'{name} lost: ' + (f'heartbeat silent for more than '
-                                f'{self.settings.heartbeat_timeout_s:g} s' if reason == 'heartbeat'
-                                else f'beating, but its report of step {self.k} is more than '
-                                     f'{self.settings.step_timeout_s:g} s late (stalled)'))
-        # The loss is announced at once: re-planning the rest of the team takes seconds.
+        for name in names:
+            self.get_logger().warning(
+                f'{name} lost: ' + (f'heartbeat silent for more than '
+                                    f'{self.settings.heartbeat_timeout_s:g} s'
+                                    if reason == 'heartbeat' else
+                                    f'beating, but its report of step {self.k} is more than '
+                                    f'{self.settings.step_timeout_s:g} s late (stalled)'))
+        # The losses are announced at once: re-planning the rest of the team takes seconds.
         t = self.ctx.time_of(self.k)
-        early = Event('agent_lost', t, {'vehicle': name, 'reason': reason})
-        self.events_pub.publish(C.event_to_string(early))
+        early = [Event('agent_lost', t, {'vehicle': n, 'reason': reason}) for n in names]
+        for e in early:
+            self.events_pub.publish(C.event_to_string(e))
         with self.busy():  # re-plans the rest of the team
-            cmds, ev = self.coord.vehicle_lost(name, self.k, t, reason)
-        self.lost_names.append(name)
+            cmds, ev = self.coord.vehicles_lost(names, self.k, t, reason)
+        self.lost_names.extend(names)
         self.pending_cmds.extend(cmds)
         for e in ev:
-            if e.type == 'agent_lost' and e.fields.get('vehicle') == name:
+            if e.type == 'agent_lost' and e.fields.get('vehicle') in names:
                 self.events.append(e)  # already published (the same event)
             else:
                 self._emit([e])

@@ -15,6 +15,12 @@ algorithm; those live in the core and are reused as they are).  It
   process, or a stuck executor, stops beating;
 * drops malformed messages with :meth:`warn_throttled` (one line per reason every few
   seconds, with the count of the ones suppressed), never a crash;
+* counts what it publishes, per topic (``published``), and logs the counts when it is
+  destroyed (a line ``published: {...}`` in its log), so that a recording can be checked
+  against them;
+* with a recorder in the run (parameter ``recorder``), checks that each of its publishers
+  has matched the recorder's subscription (:meth:`recorder_matched`), the writer's end of
+  the link whose reader's end the recorder checks itself;
 * offers ``finished`` (a Future the node completes when its work is over) and
   :func:`run_node`, the Jazzy ``main()`` pattern that every node module calls.
 """
@@ -22,11 +28,13 @@ algorithm; those live in the core and are reused as they are).  It
 from __future__ import annotations
 
 import contextlib
+import json
 import sys
 import threading
 import time
 
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -46,6 +54,10 @@ WARN_EVERY_S = 5.0
 #: The heartbeat stops when the node's executor has not run its timer for this long (s),
 #: outside a busy section.
 STALL_S = 1.0
+#: At the end, how long (s, in all) a node that ends by itself waits for its reliable
+#: readers to acknowledge what it published last (the world exits right after its last
+#: step).  A node stopped by a signal does not wait: its readers may be gone.
+ACK_WAIT_S = 1.0
 
 
 class TeamNode(Node):
@@ -68,8 +80,10 @@ class TeamNode(Node):
         self.ready = False
         self.k_now: int | None = None
         self._warned: dict[str, list] = {}
+        self._pubs: list[CountingPublisher] = []
         self._hb_pub = self.pub(DiagnosticStatus, heartbeat_topic(self.hb_name), QOS_HEARTBEAT)
         self._watchdogs: list[Watchdog] = []
+        self._peer_beat: dict[str, tuple] = {}  # peer -> (steady time, busy) of its last beat
         self._busy = 1  # construction: released by the first tick (see _tick)
         self._constructing = True
         self._last_tick = time.monotonic()
@@ -99,7 +113,7 @@ class TeamNode(Node):
         not judge the silence: every watchdog of the node (:meth:`watchdog`) excuses its
         peers."""
         for w in self._watchdogs:
-            w.excuse()
+            w.excuse(gap_s)
 
     def watchdog(self, names, timeout_s: float | None = None) -> Watchdog:
         """A heartbeat :class:`~wisar_msgs_py.liveness.Watchdog` of this node (default
@@ -138,7 +152,53 @@ class TeamNode(Node):
         self._hb_stop.set()
         if self._hb_thread.is_alive() and self._hb_thread is not threading.current_thread():
             self._hb_thread.join(timeout=2.0)
+        if self.context.ok():  # ending by itself, not stopped by a signal
+            self.wait_for_acks(ACK_WAIT_S)
+        print(f'[{self.hb_name}] published: {json.dumps(self.published, sort_keys=True)}',
+              file=sys.stderr, flush=True)
         return super().destroy_node()
+
+    def wait_for_acks(self, timeout_s: float) -> bool:
+        """Wait (at most ``timeout_s`` in all) until every reliable reader has acknowledged
+        what this node published: a process that exits drops what is still unacknowledged
+        (a reader that lost a sample can no longer have it resent).  False on a timeout or
+        when the context is already shut down."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout_s
+        for p in self._pubs:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                if not p.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    return False
+            except Exception:  # noqa: BLE001 - the context is gone (shutting down)
+                return False
+        return True
+
+    @property
+    def published(self) -> dict[str, int]:
+        """Messages published so far, by topic (absolute name)."""
+        out: dict[str, int] = {}
+        for p in self._pubs:
+            out[p.topic_name] = out.get(p.topic_name, 0) + p.count
+        return out
+
+    def recorder_matched(self) -> bool:
+        """True without a recorder; otherwise whether every publisher of this node has
+        matched the recorder's subscription on its topic, and every other subscription the
+        graph shows there (a volatile reader misses what was written before its writer
+        matched it, and only the writer's side can tell)."""
+        name = self.settings.recorder
+        if not name:
+            return True
+        for p in self._pubs:
+            infos = self.get_subscriptions_info_by_topic(p.topic_name)
+            if not any(i.node_name == name for i in infos):
+                return False
+            if p.get_subscription_count() < len(infos):
+                return False
+        return True
 
     def on_tick(self):
         """Called on every heartbeat (steady time); the nodes check their watchdogs here."""
@@ -153,8 +213,23 @@ class TeamNode(Node):
             except MessageError as exc:
                 self.warn_throttled('bad_heartbeat', f'dropped a heartbeat: {exc}')
                 return
+            self._peer_beat[name] = (time.monotonic(), info['busy'])
             callback(name, info)
         return self.sub(DiagnosticStatus, heartbeat_topic(name), cb, QOS_HEARTBEAT)
+
+    def working(self, names) -> set[str]:
+        """Those of ``names`` (peers whose heartbeat this node follows) that are alive and
+        busy: beating within ``heartbeat_timeout_s`` and inside a long computation (their
+        construction, a team plan).  A start-up timeout waits for them: they are slow, not
+        gone."""
+        now = time.monotonic()
+        limit = self.settings.heartbeat_timeout_s
+        out = set()
+        for n in names:
+            seen = self._peer_beat.get(n)
+            if seen is not None and seen[1] and now - seen[0] <= limit:
+                out.add(n)
+        return out
 
     def attach(self, store, msg, what: str) -> bool:
         """Keep an attachment message in ``store`` (a checking
@@ -174,9 +249,11 @@ class TeamNode(Node):
     # the largest cost of a lockstep step.  The profiles all come from wisar_msgs_py.topics,
     # so the team's own endpoints cannot disagree.
     def pub(self, msg_type, topic: str, qos):
-        return self.create_publisher(
+        p = CountingPublisher(self.create_publisher(
             msg_type, topic, qos.profile(),
-            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)))
+        self._pubs.append(p)
+        return p
 
     def sub(self, msg_type, topic: str, callback, qos):
         return self.create_subscription(
@@ -198,6 +275,55 @@ class TeamNode(Node):
     def finish(self, result=True) -> None:
         if not self.finished.done():
             self.finished.set_result(result)
+
+
+class PolledGroup(CallbackGroup):
+    """A callback group the executor never runs: the messages of its subscriptions are
+    taken by their owner with :func:`take_messages` (a recorder or a display takes everything
+    that has arrived a few times a second, one executor turn for all of it instead of one
+    per message)."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+def take_messages(sub) -> list:
+    """Every message waiting in subscription ``sub`` (of a :class:`PolledGroup`), as
+    ``(message, info)`` pairs, ``info`` rmw's message info (``received_timestamp``,
+    ``publication_sequence_number``, ...).  ``message`` is the CDR bytes for a ``raw``
+    subscription."""
+    out = []
+    h = sub.handle
+    with h:
+        while True:
+            r = h.take_message(sub.msg_type, sub.raw)
+            if r is None:
+                return out
+            out.append(r)
+
+
+class CountingPublisher:
+    """An rclpy Publisher that counts what goes through :meth:`publish` (everything else is
+    the publisher's own)."""
+
+    __slots__ = ('_pub', 'count')
+
+    def __init__(self, pub):
+        self._pub = pub
+        self.count = 0
+
+    def publish(self, msg) -> None:
+        self._pub.publish(msg)
+        self.count += 1
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
 
 
 #: Prefix of the one line a node prints on stderr when it dies of an exception; the
@@ -253,25 +379,45 @@ def run_node(make_node, label: str, args=None, *, until_finished: bool = False) 
     stderr (prefixed by ``label``) and status 2; any other exception with its traceback (the
     innermost frames) and then one line ``<label>: failed: <Type>: <message> (raised at
     <file>:<line> in <function>...)`` (:func:`failure_summary`), and status 1."""
+    return run_nodes([make_node], label, args, until_finished=until_finished)
+
+
+def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) -> int:
+    """:func:`run_node` for several nodes in one process (a component container): each of
+    ``makers`` (callables without arguments, called in order) builds one node; all spin on
+    one ``SingleThreadedExecutor`` and are destroyed at the end, the ones already built too
+    when a later one fails.  ``until_finished``: until every node's ``finished`` is done."""
+    from rclpy.executors import SingleThreadedExecutor
     rclpy.init(args=args)
-    node = None
+    nodes: list = []
+    executor = None
     try:
-        node = make_node()
+        for make in makers:
+            nodes.append(make())
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
         if until_finished:
-            rclpy.spin_until_future_complete(node, node.finished)
+            while not all(n.finished.done() for n in nodes):
+                executor.spin_once(timeout_sec=0.5)
         else:
-            rclpy.spin(node)
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ScenarioError, ValueError) as exc:
-        if node is not None:  # raised while running, not a bad parameter or scenario
+        if executor is not None:  # raised while running, not a bad parameter or scenario
             return _report_failure(label, exc)
         print(f'{label}: {exc}', file=sys.stderr)
         return 2
     except Exception as exc:  # noqa: BLE001 - the node's last word, then exit 1
         return _report_failure(label, exc)
     finally:
-        if node is not None:
+        for node in reversed(nodes):
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     return 0
+

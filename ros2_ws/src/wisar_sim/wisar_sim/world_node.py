@@ -98,6 +98,8 @@ class WorldNode(TeamNode):
         self._coord_lost_list: set[str] = set()  # the lost list of the last batch
         for n in self.names + [T.COORDINATOR_NODE]:
             self.subscribe_heartbeat(n, self._on_heartbeat)
+        if s.recorder:  # awaited at the start, not watched (the search does not need it)
+            self.subscribe_heartbeat(s.recorder, self._on_recorder_heartbeat)
 
         self._publish_terrain()
         if ctx.scenario.geo is not None:  # the map frame on the earth, latched
@@ -131,6 +133,10 @@ class WorldNode(TeamNode):
         if watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
 
+    def _on_recorder_heartbeat(self, name, info):
+        if info['ready']:
+            self.ready_peers.add(name)
+
     def on_tick(self):
         if self.k < 0:
             self._maybe_start()
@@ -148,7 +154,8 @@ class WorldNode(TeamNode):
             return False
         if self.obs_pub.get_subscription_count() < len(self.names):
             return False
-        return all(self.det_pubs[n].get_subscription_count() >= 1 for n in self.names)
+        return (all(self.det_pubs[n].get_subscription_count() >= 1 for n in self.names)
+                and self.recorder_matched())
 
     def _lose_coordinator(self, why: str):
         if self.coordinator_lost:
@@ -164,8 +171,13 @@ class WorldNode(TeamNode):
         if self.search_done:
             return
         everyone = set(self.names) | {T.COORDINATOR_NODE}
+        if self.settings.recorder:
+            everyone.add(self.settings.recorder)
         waited = time.monotonic() - self._t_created
-        late = waited > self.settings.startup_timeout_s
+        # late: the timeout has passed and no missing peer is still working (a coordinator
+        # computing a large team's plan beats, busy: it is slow, not gone)
+        late = (waited > self.settings.startup_timeout_s
+                and not self.working(everyone - self.ready_peers))
         all_ready = self.ready_peers >= everyone and self._own_links_ready()
         if all_ready and self.batch_k >= -1:
             self.state = 'running'
@@ -178,7 +190,7 @@ class WorldNode(TeamNode):
             if T.COORDINATOR_NODE in missing and self.batch_k < -1:
                 self._lose_coordinator('not ready')
             for n in missing:
-                if n != T.COORDINATOR_NODE:
+                if n in self.names:
                     self.lost.add(n)
                     self.vehicle_watch.mark_lost(n)
             self.state = 'running'
