@@ -31,7 +31,12 @@ scored on, so on ``N`` paths its value is biased *upwards* (it fits the paths' c
 bunching); the same effort scored on ``--test-n`` independent paths is biased downwards.
 The two close in on the true value as ``N`` grows: both are printed (``bound`` and
 ``holdout``), and the bound is only as trustworthy as their gap is small.  Joint
-identification and the vehicles' need to fly continuous paths are relaxed away.
+identification and the vehicles' need to fly continuous paths are relaxed away (so it is
+loose where the team is strong: near 1 for three UAVs).
+
+Status: an *estimate* of that relaxation, not a proven upper bound.  The evenness within
+cells (and a path counted in the cell it is in at the middle of a slot) is assumed, not
+shown; docs/results.md gives its convergence in cells, slots and ``N``.
 
 The figures print as one line per scenario, UGV radius, slot, cell and ``N`` (several
 values of each make the convergence study); ``--json`` also writes them, after every line.

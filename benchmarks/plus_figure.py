@@ -119,18 +119,18 @@ def figure(by, bound, out):
             b = bound.get((name, r))
             if b is not None:
                 ax.hlines(b['bound'] * d['targets'], i - 0.45, i + 0.45, colors='black',
-                          linewidth=2, label='bound' if i == 0 else None)
+                          linewidth=2, label='bound (LP estimate)' if i == 0 else None)
         ax.set_xticks(x, [f'UGV {r:g} m' for r in radii])
         ax.set_ylabel(f'targets found of {d["targets"]}')
         ax.set_title(name)
-        ax.set_ylim(0, d['targets'])
+        ax.set_ylim(0, d['targets'] * 1.06)  # room for a bound at every target
     handles = {}
     for ax in axes.flat:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
     fig.legend(list(handles.values()), list(handles), loc='lower center', ncol=len(handles),
                frameon=False)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.tight_layout(rect=(0, 0.035, 1, 1))
     fig.savefig(out, dpi=100)
     plt.close(fig)
 
