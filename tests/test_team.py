@@ -229,6 +229,10 @@ def test_vehicles_share_processes_and_a_killed_one_loses_exactly_its_vehicles(
     obs.until(lambda: obs.clock and obs.clock[-1] > t_lost + 20 or not child.running(), 120,
               'the team to go on')
     assert {e['vehicle'] for e in obs.events if e['type'] == 'agent_lost'} == gone
+    # one re-plan, or two when the last of the four beat just after the others expired
+    # (the first re-plan then excuses the silence it overlapped): the last one leaves all out
+    replans = [e for e in obs.events if e['type'] == 'replan' and e['reason'] == 'agent_lost']
+    assert 1 <= len(replans) <= 2, replans
     assert not gone & set(replans[-1]['vehicles'])
     assert {'uav_1', 'ugv_6', 'ugv_10'} <= set(replans[-1]['vehicles'])
     child.signal_group(signal.SIGINT)

@@ -297,12 +297,16 @@ def take_messages(sub) -> list:
     """Every message waiting in subscription ``sub`` (of a :class:`PolledGroup`), as
     ``(message, info)`` pairs, ``info`` rmw's message info (``received_timestamp``,
     ``publication_sequence_number``, ...).  ``message`` is the CDR bytes for a ``raw``
-    subscription."""
+    subscription.  A sample that rclpy cannot turn into a message (see
+    :func:`spin_robustly`) is dropped and ends this round; the next poll goes on."""
     out = []
     h = sub.handle
     with h:
         while True:
-            r = h.take_message(sub.msg_type, sub.raw)
+            try:
+                r = h.take_message(sub.msg_type, sub.raw)
+            except RuntimeError:
+                return out
             if r is None:
                 return out
             out.append(r)
@@ -370,6 +374,44 @@ def _report_failure(label: str, exc: BaseException) -> int:
     return 1
 
 
+#: Seconds between two warnings about messages that rclpy could not take.
+TAKE_WARN_EVERY_S = 5.0
+
+
+def _failed_take(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised by rclpy taking a message off a subscription (turning
+    the received sample into a Python message), before any callback of ours ran."""
+    import traceback
+    return isinstance(exc, RuntimeError) and any(
+        f.name == '_take_subscription' for f in traceback.extract_tb(exc.__traceback__))
+
+
+def spin_robustly(executor, until=None, label: str = '') -> int:
+    """``executor.spin()`` (or spin until ``until()`` is true) that survives a message
+    rclpy cannot take: rclpy's conversion of a received sample can raise (seen with the
+    malformed messages of the fault tests: ``RuntimeError: Unable to convert call argument
+    '0' to Python object`` from ``take_message``; rclpy#848 is of that kind).  Such a
+    message is dropped, with a throttled warning on stderr, as our own checks drop a
+    malformed one; any other exception ends the spin as usual.  Returns how many were
+    dropped."""
+    dropped, last_warn, since = 0, -1e9, 0
+    while executor.context.ok() and (until is None or not until()):
+        try:
+            executor.spin_once(timeout_sec=0.5 if until is not None else None)
+        except RuntimeError as exc:
+            if not _failed_take(exc):
+                raise
+            dropped += 1
+            since += 1
+            now = time.monotonic()
+            if now - last_warn >= TAKE_WARN_EVERY_S:
+                more = f' ({since - 1} more since the last warning)' if since > 1 else ''
+                print(f'{label}: dropped a message that rclpy could not take: {exc}{more}',
+                      file=sys.stderr, flush=True)
+                last_warn, since = now, 0
+    return dropped
+
+
 def run_node(make_node, label: str, args=None, *, until_finished: bool = False) -> int:
     """The Jazzy ``main()`` of every node of the team; returns the process exit status.
 
@@ -397,11 +439,8 @@ def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) ->
         executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
-        if until_finished:
-            while not all(n.finished.done() for n in nodes):
-                executor.spin_once(timeout_sec=0.5)
-        else:
-            executor.spin()
+        spin_robustly(executor, (lambda: all(n.finished.done() for n in nodes))
+                      if until_finished else None, label)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ScenarioError, ValueError) as exc:
