@@ -65,6 +65,19 @@ class CurveOps:
         self._p_uniform = _uniform(self.pcts)
         self._t_uniform = _uniform(self.times) if self.times.size > 1 else None
 
+    def kernel_tables(self):
+        """The table as :func:`.sweep_kernel.run_lanes` takes it: ``(flat, table, length
+        table, times, percentiles, n_bearings, time step or 0 (non-uniform), percentile step
+        or 0, lkp_x, lkp_y)``."""
+        k = getattr(self, '_kernel', None)
+        if k is None:
+            k = self._kernel = (self._flat, self.table, np.ascontiguousarray(self.length_table),
+                                np.ascontiguousarray(self.times, float),
+                                np.ascontiguousarray(self.pcts, float), int(self.nb),
+                                float(self._t_uniform or 0.0), float(self._p_uniform or 0.0),
+                                float(self.lkp[0]), float(self.lkp[1]))
+        return k
+
     # ------------------------------------------------------------------ indices
     def _pidx(self, p):
         ps = self.pcts

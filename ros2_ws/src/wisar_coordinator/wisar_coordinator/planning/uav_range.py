@@ -269,7 +269,46 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
                    max_normal_fraction: float = 0.95, record: bool = False,
                    checkpoints_e=None, step_solver: str = 'exact', max_steps: int = 200_000,
                    dp_max: float | None = 1.0):
-    """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``.
+    """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``
+    (arguments and result as :func:`simulate_lanes_reference`).
+
+    The step loop runs compiled (:func:`.sweep_kernel.run_lanes`, the same arithmetic as the
+    reference, lane by lane); the reference runs instead for ``step_solver='brentq'`` and
+    for ``checkpoints_e``."""
+    if step_solver != 'exact' or checkpoints_e is not None:
+        return simulate_lanes_reference(
+            curves, lanes, dtheta=dtheta, t_limit=t_limit, constraint=constraint,
+            max_normal_fraction=max_normal_fraction, record=record,
+            checkpoints_e=checkpoints_e, step_solver=step_solver, max_steps=max_steps,
+            dp_max=dp_max)
+    from .sweep_kernel import run_lanes
+
+    ops = ops_for(curves)
+    em = lanes.emap
+    L = lanes.x.size
+    f64 = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (L,)))  # noqa: E731
+    (t_finish, steps, x, y, t, th, e, e_limit, rows, counts) = run_lanes(
+        *ops.kernel_tables(), f64(lanes.x), f64(lanes.y), f64(lanes.t), f64(lanes.theta),
+        f64(lanes.e), f64(lanes.e_end), f64(lanes.C), f64(lanes.speed), f64(lanes.radius),
+        f64(lanes.vt_max), f64(t_limit), np.ascontiguousarray(em.lo, float),
+        np.ascontiguousarray(em.w, float), np.ascontiguousarray(em.e_at, float),
+        not em.empty, float(dtheta), float(dp_max) if dp_max else 0.0, bool(constraint),
+        float(max_normal_fraction), bool(record), int(max_steps))
+    e_limit = np.where(np.isnan(e_limit), e, e_limit)
+    out = {'t_finish': t_finish, 'steps': steps, 'x': x, 'y': y, 't': t, 'theta': th, 'e': e,
+           'e_at_limit': e_limit}
+    if record:
+        out['path'] = np.split(rows, np.cumsum(counts)[:-1])
+    return out
+
+
+def simulate_lanes_reference(curves, lanes: LaneSpec, *, dtheta: float, t_limit,
+                             constraint: bool = True, max_normal_fraction: float = 0.95,
+                             record: bool = False, checkpoints_e=None,
+                             step_solver: str = 'exact', max_steps: int = 200_000,
+                             dp_max: float | None = 1.0):
+    """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``: the
+    plain numpy loop, every lane stepped together (the reference of :func:`simulate_lanes`).
 
     Each step advances the bearing by ``dtheta`` (less when ``C * dtheta`` would exceed
     ``dp_max`` percent) and the effort coordinate by ``C`` times that (the last step is
@@ -314,10 +353,15 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
         a = active
         full = a.size == L
         sel = slice(None) if full else a
-        xa, ya, ta, tha, ea = x[sel], y[sel], t[sel], th[sel], e[sel]
+        # Copies: the state arrays are overwritten below while ta and ea are still needed.
+        xa, ya, ta, tha, ea = (x[sel].copy(), y[sel].copy(), t[sel].copy(), th[sel].copy(),
+                               e[sel].copy())
         Ca, va, eend = C[sel], v[sel], e_end[sel]
         # The angular step, shortened so that no step advances more than dp_max percent.
-        dth0 = np.minimum(dtheta, dp_max / np.where(Ca > 0, Ca, np.inf)) if dp_max else dtheta
+        # (C = 0, a ride along one curve, has no cap.)
+        with np.errstate(divide='ignore'):
+            dth0 = (np.minimum(dtheta, np.where(Ca > 0, dp_max / Ca, np.inf)) if dp_max
+                    else dtheta)
         e1 = ea + Ca * dth0
         last = e1 >= eend
         dth = np.where(last, (eend - ea) / np.where(Ca > 0, Ca, 1.0), dth0)
