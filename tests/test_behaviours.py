@@ -365,8 +365,9 @@ def test_clue_replans_everyone_not_intercepting():
     plan = ring_plan(ctx)
     calls = []
 
-    def planner(ctx_, method, curves, t_start_s, positions, vehicles):
+    def planner(ctx_, method, curves, t_start_s, positions, vehicles, previous=None):
         calls.append((curves, t_start_s, dict(positions), list(vehicles)))
+        assert previous is plan  # the re-planner is handed the plan being replaced
         return HandPlan({n: hold(ctx_, positions[n]) for n in vehicles})
 
     co = Coordinator(ctx, plan=plan, planner=planner)
@@ -395,8 +396,8 @@ def test_vehicle_lost_hands_the_interception_on():
     plan = HandPlan({'uav_1': hold(ctx, (0.0, 0.0)), 'ugv_1': hold(ctx, (100.0, 0.0)),
                      'ugv_2': hold(ctx, (900.0, 0.0))})
     replans = []
-    co = Coordinator(ctx, plan=plan, planner=lambda c, m, cv, t, pos, veh: replans.append(veh)
-                     or HandPlan({n: hold(ctx, pos[n]) for n in veh}))
+    co = Coordinator(ctx, plan=plan, planner=lambda c, m, cv, t, pos, veh, previous: replans
+                     .append(veh) or HandPlan({n: hold(ctx, pos[n]) for n in veh}))
     s = Sighting((10.0, 0.0), (0.0, 0.0))
     co.step(3, ctx.time_of(3), [_report(ctx, 'uav_1', 3, (0.0, 0.0), sighting=s, sightings=(s,),
                                         new_detection=True)])

@@ -80,7 +80,8 @@ def test_batch_path_equals_reference_with_a_clue():
     ctx._cache[('curves', 1)] = ctx.curves.with_origin((300.0, -200.0), 3700.0)
     calls = []
 
-    def planner(scenario, curves, terrain, *, method, t_start_s, positions, vehicles, rng):
+    def planner(scenario, curves, terrain, *, method, t_start_s, positions, vehicles, rng,
+                previous=None):
         calls.append(t_start_s)
         plan = ring_plan(ctx, uav_radius=1500.0, ugv_radius=1300.0)
         out = {}

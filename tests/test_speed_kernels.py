@@ -115,3 +115,72 @@ def test_a_sweep_that_ends_early_rides_its_end_curve():
     assert turn[-1] - turn[0] > 2 * math.pi
     seg = np.hypot(*np.diff(xy, axis=0).T) / np.diff(tr.t[ride])
     assert_allclose(np.median(seg), 60.0, rtol=0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# AM-2 keeps its belief across a re-plan
+
+
+def _am2_replan_case():
+    from engine_fixtures import context, small_scenario
+    from wisar_coordinator.planning import plan_team
+
+    ctx = context(small_scenario(uavs=2, ugvs=2, method='am2', start_s=3600, end_s=5400))
+    plan = ctx.team_plan('am2')
+    t1 = 4200.0
+    keep = ['uav_2', 'ugv_1', 'ugv_2']  # uav_1 is lost
+    pos = {n: tuple(plan.trajectories[n].position_at(t1)) for n in keep}
+    kw = dict(method='am2', t_start_s=t1, positions=pos, vehicles=keep,
+              rng=ctx.plan_rng('am2'))
+    kept = plan_team(ctx.scenario, ctx.curves, ctx.terrain, previous=plan, **kw)
+    fresh = plan_team(ctx.scenario, ctx.curves, ctx.terrain, **kw)
+    return ctx, plan, t1, kept, fresh
+
+
+def test_am2_replan_carries_the_belief_on():
+    ctx, plan, t1, kept, fresh = _am2_replan_case()
+    b0 = plan.state
+    assert kept.info['belief_kept'] and not fresh.info['belief_kept']
+    w = b0.weights_at(t1)
+    assert 0.0 < w.mean() < 0.98  # some mass was cleared by t1
+    assert_allclose(kept.info['belief_mass_start'], w.mean())
+    assert fresh.info['belief_mass_start'] == 1.0
+    b1 = kept.state
+    # The same particles, at the same places on the same grid from t1 on, and what was
+    # swept before t1 is still swept (at the same times).
+    assert b1.times_s[0] == t1 and np.all(np.isin(b1.times_s[1:], b0.times_s))
+    j = np.searchsorted(b0.times_s, b1.times_s[1:])
+    assert_array_equal(b1.paths[:, 1:], b0.paths[:, j])
+    early = b0.swept_s <= t1
+    assert_array_equal(b1.swept_s[early], b0.swept_s[early])
+    assert np.all(b1.swept_s[~early] > t1)
+
+
+def test_am2_replan_does_not_search_again_what_was_cleared():
+    from wisar_coordinator.coverage import first_contacts, sample_trajectories
+
+    ctx, plan, t1, kept, fresh = _am2_replan_case()
+    b = plan.state
+    cleared = b.swept_s <= t1
+    cols = (b.times_s >= t1) & (b.times_s <= t1 + 600.0)
+    times = b.times_s[cols]
+    spec = {v.name: v for v in ctx.vehicles}
+
+    def swept_share(p):
+        """Share of the cleared particles and of the others that plan ``p`` sweeps in the
+        600 s after the re-plan (on the previous belief's particles)."""
+        names = list(p.trajectories)
+        vxy = sample_trajectories([p.trajectories[n] for n in names], times)
+        k, _ = first_contacts(vxy, b.paths[:, cols], np.array([spec[n].radius_m for n in names]),
+                              target_visible=b.visible[:, cols],
+                              visibility_applies=np.array([spec[n].kind == 'uav'
+                                                           for n in names]))
+        hit = (k >= 0).any(axis=1)
+        return hit[cleared].mean(), hit[~cleared].mean()
+
+    again_kept, new_kept = swept_share(kept)
+    again_fresh, new_fresh = swept_share(fresh)
+    # With the belief kept the team goes for the mass still there; a fresh belief sends it
+    # back over what it has just cleared.
+    assert again_kept < 0.5 * again_fresh
+    assert new_kept > new_fresh

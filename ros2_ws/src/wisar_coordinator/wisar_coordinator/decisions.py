@@ -137,13 +137,17 @@ class Coordinator:
     ``ctx``: the mission context; ``method``: the team's method (default the scenario's);
     ``plan``: the initial team plan (default ``ctx.team_plan(method)``); ``planner``: the
     team re-planner for clues and lost vehicles, called as ``planner(ctx, method, curves,
-    t_start_s, positions, vehicles) -> plan`` (default: the project's team planner).
+    t_start_s, positions, vehicles, previous=plan) -> plan`` with the latest team plan
+    (:attr:`latest_plan`, whose state a method may carry on) (default:
+    :func:`default_team_replanner`).
     """
 
     def __init__(self, ctx, *, method=None, plan=None, options=None, planner=None):
         self.ctx = ctx
         self.method = ctx.method if method is None else method
         self.plan = ctx.team_plan(self.method) if plan is None else plan
+        #: The latest team plan: the initial one, then each re-plan's.
+        self.latest_plan = self.plan
         self.options = CoordinatorOptions() if options is None else options
         self.options.validate()
         self.planner = default_team_replanner if planner is None else planner
@@ -449,7 +453,9 @@ class Coordinator:
         t1 = t + self.ctx.dt_s
         curves = self.ctx.curves_at(self.epoch)
         positions = {n: tuple(self._pos(n, k)) for n in free}
-        plan = self.planner(self.ctx, self.method, curves, t1, positions, free)
+        plan = self.planner(self.ctx, self.method, curves, t1, positions, free,
+                            previous=self.latest_plan)
+        self.latest_plan = plan
         a = plan_assignments(plan)
         for n in free:
             if n in a['trajectories']:
@@ -489,23 +495,25 @@ def _by_name(value, names) -> dict:
     return {}
 
 
-def default_team_replanner(ctx, method, curves, t_start_s, positions, vehicles):
+def default_team_replanner(ctx, method, curves, t_start_s, positions, vehicles, *,
+                           previous=None):
     """Re-plan ``vehicles`` (names) from ``positions`` at ``t_start_s`` with the team
-    planner of ``method`` on ``curves`` (Section 4.3).
+    planner of ``method`` on ``curves`` (Section 4.3); ``previous``: the team plan being
+    replaced (a method may carry its state on: AM-2 keeps its belief).
 
     The plan is a deterministic function of these inputs (its random stream is
     ``ctx.plan_rng(method)``), so it is computed once per distinct input and kept in the
     context: the missions of a batch that reach a clue in the same state share it."""
-    key = ('replan', method, id(curves), float(t_start_s),
+    key = ('replan', method, id(curves), id(previous), float(t_start_s),
            tuple((n, float(positions[n][0]), float(positions[n][1])) for n in vehicles))
     hit = ctx._cache.get(key)
-    if hit is not None and hit[0] is curves:
-        return hit[1]
+    if hit is not None and hit[0] is curves and hit[1] is previous:
+        return hit[2]
     plan = ctx.planner()(ctx.scenario, curves, ctx.terrain, method=method, t_start_s=t_start_s,
                          positions=positions, vehicles=list(vehicles),
-                         rng=ctx.plan_rng(method))
+                         rng=ctx.plan_rng(method), previous=previous)
     replans = [k for k in ctx._cache if isinstance(k, tuple) and k and k[0] == 'replan']
     if len(replans) >= 16:
         del ctx._cache[replans[0]]
-    ctx._cache[key] = (curves, plan)
+    ctx._cache[key] = (curves, previous, plan)
     return plan

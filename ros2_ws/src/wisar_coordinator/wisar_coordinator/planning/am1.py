@@ -66,7 +66,9 @@ def annuli(speeds, radii, starts_dist, D, spacing_factor=1.0):
 
 
 def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
-             rng=None, options=None) -> TeamPlan:
+             rng=None, options=None, previous=None) -> TeamPlan:
+    """AM-1 (see the module docstring); a re-plan rejoins the pattern, which is laid out
+    from the scenario alone, so ``previous`` is not needed."""
     o = options if isinstance(options, Am1Options) else Am1Options(
         **(vars(options) if options is not None else {}))
     s = setup(scenario, curves, method='am1', t_start_s=t_start_s, positions=positions,

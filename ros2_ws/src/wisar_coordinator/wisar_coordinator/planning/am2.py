@@ -22,6 +22,14 @@ Following the paper's modifications for a mobile target:
   ground at their terrain-dependent speed.
 * **Tracking until a UGV confirms** is the vehicles' behaviour after a detection (the
   mission engine runs it for every method); this module plans the search before it.
+* **Re-planning keeps the belief.**  A plan carries its belief (:class:`Am2Belief`: the
+  particles' paths on the plan's decision grid and the time each particle was swept).
+  (``TeamPlan.state``).  Given the plan it replaces (``previous``), a re-plan on the same curves (a lost or
+  rejoining vehicle) takes the same particles on, without the ones swept before the
+  re-plan time, and decides on the same grid from there (its first decision at the re-plan
+  time, with the particles' positions interpolated there).  What was searched stays
+  searched: the team does not search again the mass it already cleared.  After a clue the
+  model restarts at the clue (new curves), and so does the belief.
 """
 
 from __future__ import annotations
@@ -38,6 +46,41 @@ from .team import TeamPlan, TeamPlanOptions, fit_window, setup
 
 
 @dataclass
+class Am2Belief:
+    """The particle belief of an AM-2 plan: ``times_s`` ``(T,)`` the plan's decision times
+    (and beyond ``t_end`` by the longest look-ahead); ``paths`` ``(P, T, 2)`` the particles'
+    positions at those times; ``visible`` ``(P, T)`` where a UAV can see them; ``swept_s``
+    ``(P,)`` the time each particle was swept by the plan's vehicles (``inf``: never), so
+    its weight is 1 before and 0 from then on; ``origin`` ``(x, y, t)``: where and when the
+    particles' model starts (the curves' LKP and first time)."""
+
+    times_s: np.ndarray
+    paths: np.ndarray
+    visible: np.ndarray
+    swept_s: np.ndarray
+    origin: tuple
+
+    def weights_at(self, t_s: float) -> np.ndarray:
+        """The particles' weights ``(P,)`` at ``t_s``: 0 once swept."""
+        return (self.swept_s > t_s).astype(float)
+
+    def carried_to(self, t_s: float, terrain) -> 'Am2Belief':
+        """The belief from ``t_s`` on: the first time is ``t_s`` (positions interpolated
+        between the two decision times around it), then the decision times after it."""
+        ts = self.times_s
+        m = int(np.searchsorted(ts, t_s + 1e-9, side='left'))
+        m = min(max(m, 1), ts.size - 1)
+        f = min(max((t_s - ts[m - 1]) / (ts[m] - ts[m - 1]), 0.0), 1.0)
+        first = (1.0 - f) * self.paths[:, m - 1] + f * self.paths[:, m]
+        vis0 = (np.ones(first.shape[0], bool) if terrain is None
+                else np.asarray(terrain.visible_from_air(first), bool))
+        return Am2Belief(np.concatenate([[t_s], ts[m:]]),
+                         np.concatenate([first[:, None], self.paths[:, m:]], axis=1),
+                         np.concatenate([vis0[:, None], self.visible[:, m:]], axis=1),
+                         self.swept_s.copy(), self.origin)
+
+
+@dataclass
 class Am2Options(TeamPlanOptions):
     """AM-2 options: ``particles``: belief samples; ``cell_m``: grid cell; ``decision_s``:
     control period; ``headings``: candidate directions; ``horizon_uav_s`` /
@@ -51,8 +94,27 @@ class Am2Options(TeamPlanOptions):
     horizon_ugv_s: float = 120.0
 
 
+def previous_belief(previous, curves, t0: float, options: 'Am2Options'):
+    """The belief of ``previous`` (a plan being replaced) if a re-plan at ``t0`` on
+    ``curves`` can take it on: an AM-2 plan's, on curves with the same origin (no clue since),
+    with as many particles and the same decision period, covering ``t0``; else None."""
+    b = getattr(previous, 'state', None)
+    if not isinstance(b, Am2Belief):
+        return None
+    origin = (float(curves.lkp[0]), float(curves.lkp[1]), float(curves.times_s[0]))
+    ts = b.times_s
+    if (b.origin != origin or b.paths.shape[0] != int(options.particles) or ts.size < 2
+            or not ts[0] <= t0 < ts[-1]
+            or not math.isclose(float(ts[-1] - ts[-2]), float(options.decision_s),
+                                rel_tol=1e-9)):
+        return None
+    return b
+
+
 def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
-             rng=None, options=None) -> TeamPlan:
+             rng=None, options=None, previous=None) -> TeamPlan:
+    """AM-2 (see the module docstring); ``previous``: the plan this one replaces, whose
+    belief a re-plan on the same curves carries on (:func:`previous_belief`)."""
     from wisar_coordinator.motion import simulate_paths
 
     o = options if isinstance(options, Am2Options) else Am2Options(
@@ -61,17 +123,30 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
               vehicles=vehicles, rng=rng, options=o)
     t0, t_end = s.t0, s.t_end
     dt = float(o.decision_s)
-    n_dec = max(1, int(math.ceil((t_end - t0) / dt - 1e-9)))
-    times = np.minimum(t0 + dt * np.arange(n_dec + 1), t_end)
-    # Particle paths at the decision times and at the middle of each look-ahead horizon.
     H = max(o.horizon_uav_s, o.horizon_ugv_s)
-    ext = np.arange(t0, t_end + H + dt, dt)
-    c0 = float(curves.times_s[0])
-    part = simulate_paths(scenario.target.model, terrain, o.particles, ext - c0, s.rng,
-                          start_xy=tuple(curves.lkp), lkp=tuple(curves.lkp))  # (P, T, 2)
-    visible = (np.ones(part.shape[:2], bool) if terrain is None
-               else np.asarray(terrain.visible_from_air(part), bool))
-    w = np.ones(o.particles)
+    origin = (float(curves.lkp[0]), float(curves.lkp[1]), float(curves.times_s[0]))
+    kept = previous_belief(previous, curves, t0, o)
+    if kept is not None:
+        # The particles of the plan replaced, on its grid from t0 on, less those swept.
+        bel = kept.carried_to(t0, terrain)
+        ext, part, visible, swept = bel.times_s, bel.paths, bel.visible, bel.swept_s
+        w = bel.weights_at(t0)
+        inner = ext[(ext > t0 + 1e-9) & (ext < t_end - 1e-9)]
+        times = np.concatenate([[t0], inner, [t_end]])
+    else:
+        n_dec = max(1, int(math.ceil((t_end - t0) / dt - 1e-9)))
+        times = np.minimum(t0 + dt * np.arange(n_dec + 1), t_end)
+        # Particle paths at the decision times and at the middle of each look-ahead horizon.
+        ext = np.arange(t0, t_end + H + dt, dt)
+        c0 = float(curves.times_s[0])
+        part = simulate_paths(scenario.target.model, terrain, o.particles, ext - c0, s.rng,
+                              start_xy=tuple(curves.lkp), lkp=tuple(curves.lkp))  # (P, T, 2)
+        visible = (np.ones(part.shape[:2], bool) if terrain is None
+                   else np.asarray(terrain.visible_from_air(part), bool))
+        w = np.ones(o.particles)
+        swept = np.full(o.particles, np.inf)
+    n_dec = times.size - 1
+    mass0 = float(w.mean())
     # Grid covering every particle over the window.
     lo = part.reshape(-1, 2).min(axis=0) - 500.0
     hi = part.reshape(-1, 2).max(axis=0) + 500.0
@@ -104,7 +179,7 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         ta, tb = times[k], times[k + 1]
         if tb <= ta:
             break
-        i_now = int(round((ta - t0) / dt))
+        i_now = k  # the particles' column of the decision time
         plans = {}
         grids = {}
         for v, kind in veh:
@@ -168,6 +243,7 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
                 near = np.where(np.nan_to_num(frac) > 0.5, visible[:, jb], visible[:, ja])
                 hit &= near
             w[hit] = 0.0
+            swept[hit & (swept > tb)] = tb
         for name, new in plans.items():
             pos[name] = new
             paths[name].append((tb, *new))
@@ -176,5 +252,7 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         arr = np.asarray(pth, float)
         tr = Trajectory.concatenate([Trajectory(arr[:, 0], arr[:, 1:])])
         trajectories[name] = fit_window(tr, t0, t_end)
-    info = {'belief_mass_left': float(w.mean()), 'grid_cells': (ny, nx)}
-    return TeamPlan('am2', t0, t_end, trajectories, {}, {}, True, 'ok', info)
+    info = {'belief_mass_left': float(w.mean()), 'belief_mass_start': mass0,
+            'belief_kept': kept is not None, 'grid_cells': (ny, nx)}
+    return TeamPlan('am2', t0, t_end, trajectories, {}, {}, True, 'ok', info,
+                    state=Am2Belief(ext, part, visible, swept, origin))

@@ -60,7 +60,9 @@ class TeamPlan:
     """A team plan.  ``trajectories``: vehicle name -> :class:`Trajectory` from
     ``t_start_s`` to ``t_end_s``; ``uav_ranges_pct``: UAV name -> ``(start, end)``;
     ``ugv_curves_pct``: UGV name -> curve percentile (both empty for the baselines);
-    ``info``: method-specific figures (timings, metrics, per-vehicle messages)."""
+    ``info``: method-specific figures (timings, metrics, per-vehicle messages, plain data);
+    ``state``: what a re-plan of the method carries on from this plan (given it as
+    ``previous``; AM-2: its particle belief), None for the others."""
 
     method: str
     t_start_s: float
@@ -71,6 +73,7 @@ class TeamPlan:
     success: bool = True
     message: str = 'ok'
     info: dict = field(default_factory=dict)
+    state: object = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -158,8 +161,9 @@ def eval_set(scenario, curves, terrain, s: Setup):
 # The proposed method
 
 def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
-                  rng=None, options=None) -> TeamPlan:
-    """The paper's method (see the module docstring)."""
+                  rng=None, options=None, previous=None) -> TeamPlan:
+    """The paper's method (see the module docstring); it plans from the vehicles' positions
+    alone and takes nothing from ``previous``."""
     from .partition import optimise_partition
     from .assignment import bottleneck_assignment
     from .ugv import (ApproachGrids, UgvCurveOptions, UgvSpec, assign_slots, counts_for,
@@ -303,7 +307,7 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
 
 
 def plan_team(scenario, curves, terrain, *, method=None, t_start_s=None, positions=None,
-              vehicles=None, rng=None, options=None) -> TeamPlan:
+              vehicles=None, rng=None, options=None, previous=None) -> TeamPlan:
     """Plan (or re-plan) the team of ``scenario`` with ``method`` (default the scenario's).
 
     ``curves``: the :class:`IsoCurves` in force; ``terrain``: the scenario's terrain (or None
@@ -311,11 +315,12 @@ def plan_team(scenario, curves, terrain, *, method=None, t_start_s=None, positio
     ``positions``: vehicle name -> ``(x, y)`` at ``t_start_s`` (default their starts);
     ``vehicles``: names of the vehicles to plan (default all); ``rng``: the planners'
     random stream (default: from the scenario's seed); ``options``: a
-    :class:`TeamPlanOptions`."""
+    :class:`TeamPlanOptions`; ``previous``: the plan a re-plan replaces, whose
+    :attr:`TeamPlan.state` the method may carry on (AM-2 keeps its belief)."""
     from . import METHODS
 
     method = scenario.method if method is None else method
     if method not in METHODS:
         raise ValueError(f'method: must be one of {", ".join(METHODS)}, got {method!r}')
     return METHODS[method](scenario, curves, terrain, t_start_s=t_start_s, positions=positions,
-                           vehicles=vehicles, rng=rng, options=options)
+                           vehicles=vehicles, rng=rng, options=options, previous=previous)
