@@ -17,8 +17,9 @@ time (then ``frac = 0``, the interval's start) has a visible nearest sample.
 :func:`segment_contact` is the per-interval test (what a per-step engine calls once per
 step); :func:`first_contacts` is the same test applied in bulk to every (target, vehicle)
 pair over every interval, with a conservative bounding-box pre-filter over blocks of
-intervals so that only the few candidate blocks get the exact test.  Both use the same
-arithmetic, so bulk and per-step checks agree exactly.
+intervals so that only the candidate blocks get the exact test, in time order, up to the
+first contact (a compiled loop, :mod:`.contact_kernel`).  Both use the same arithmetic, so
+bulk and per-step checks agree exactly.
 """
 
 from __future__ import annotations
@@ -77,19 +78,6 @@ def _block_boxes(xy, nblk: int, block: int):
     return np.stack([lo[..., 0], hi[..., 0], lo[..., 1], hi[..., 1]], axis=-1)
 
 
-def _block_windows(xy, nblk: int, block: int):
-    """Overlapping windows of ``block + 1`` samples, one per block: ``(M, S+1, ...)`` ->
-    view ``(M, nblk, block + 1, ...)`` (samples past the end repeat the last one)."""
-    m, s1 = xy.shape[:2]
-    need = nblk * block + 1
-    if need > s1:
-        xy = np.concatenate([xy, np.repeat(xy[:, -1:], need - s1, axis=1)], axis=1)
-    st = xy.strides
-    return np.lib.stride_tricks.as_strided(
-        xy, shape=(m, nblk, block + 1) + xy.shape[2:],
-        strides=(st[0], st[1] * block, st[1]) + st[2:], writeable=False)
-
-
 def first_contacts(vehicle_xy, target_xy, radius_m, *, target_visible=None,
                    visibility_applies=None, block: int = DEFAULT_BLOCK,
                    chunk_elements: int = DEFAULT_CHUNK_ELEMENTS):
@@ -133,59 +121,21 @@ def first_contacts(vehicle_xy, target_xy, radius_m, *, target_visible=None,
     vbox = _block_boxes(vxy, nblk, block)  # (V, nblk, 4)
     grow = np.array([-1.0, 1.0, -1.0, 1.0])
     vbox_g = vbox + grow[None, None, :] * rad[:, None, None]  # grown by each radius
-    vwin = _block_windows(vxy, nblk, block)  # (V, nblk, block + 1, 2), a view
-    twin = _block_windows(txy, nblk, block)
-    vis_win = None if vis is None else _block_windows(vis[..., None], nblk, block)[..., 0]
+    from .contact_kernel import contact_pairs
+
+    use_vis = vis is not None
+    vis_arr = vis if use_vis else np.zeros((1, 1), bool)
+    app = applies if use_vis else np.zeros(V, bool)
+    vxy_c = np.ascontiguousarray(vxy)
     per_target = max(1, V * nblk)
     tchunk = max(1, int(chunk_elements) // per_target)
-    offs = np.arange(block)
-    big = np.iinfo(np.int64).max
     for a in range(0, N, tchunk):
         b = min(N, a + tchunk)
         tbox = _block_boxes(txy[a:b], nblk, block)  # (n, nblk, 4)
-        # Boxes within the radius of each other on both axes (a superset of the exact
-        # box-distance test, cheaper: comparisons only).
-        cand = tbox[:, None, :, 0] <= vbox_g[None, :, :, 1]
-        cand &= tbox[:, None, :, 1] >= vbox_g[None, :, :, 0]
-        cand &= tbox[:, None, :, 2] <= vbox_g[None, :, :, 3]
-        cand &= tbox[:, None, :, 3] >= vbox_g[None, :, :, 2]
-        ci, cv, cj = np.nonzero(cand)  # sorted by target, vehicle, block
-        if ci.size == 0:
-            continue
-        cstep = max(1, int(chunk_elements) // (8 * block))
-        best = np.full((b - a, V), big, dtype=np.int64)
-        bfrac = np.full((b - a, V), np.nan)
-        for c0 in range(0, ci.size, cstep):
-            i_, v_, j_ = ci[c0:c0 + cstep], cv[c0:c0 + cstep], cj[c0:c0 + cstep]
-            vw = vwin[v_, j_]  # (m, block + 1, 2)
-            tw = twin[i_ + a, j_]
-            k = j_[:, None] * block + offs[None, :]  # (m, block) interval indices
-            hit, frac = segment_contact(vw[:, :-1], vw[:, 1:], tw[:, :-1], tw[:, 1:],
-                                        rad[v_][:, None])
-            hit &= k < S
-            if vis is not None:
-                vw_vis = vis_win[i_ + a, j_]  # (m, block + 1)
-                late = np.nan_to_num(frac, nan=0.0) > 0.5
-                seen = np.where(late, vw_vis[:, 1:], vw_vis[:, :-1])
-                hit &= seen | ~applies[v_][:, None]
-            anyhit = hit.any(axis=1)
-            if not anyhit.any():
-                continue
-            first = np.argmax(hit, axis=1)
-            sel = np.flatnonzero(anyhit)
-            kk = k[sel, first[sel]]
-            ff = frac[sel, first[sel]]
-            ii, vv = i_[sel], v_[sel]
-            # Candidates are in (target, vehicle, block) order: keep each pair's earliest.
-            key = ii * V + vv
-            _, first_idx = np.unique(key, return_index=True)
-            ii, vv, kk, ff = ii[first_idx], vv[first_idx], kk[first_idx], ff[first_idx]
-            better = kk < best[ii, vv]
-            best[ii[better], vv[better]] = kk[better]
-            bfrac[ii[better], vv[better]] = ff[better]
-        found = best != big
-        steps[a:b][found] = best[found]
-        fracs[a:b][found] = bfrac[found]
+        contact_pairs(vxy_c, np.ascontiguousarray(txy[a:b]), np.ascontiguousarray(rad, float),
+                      np.ascontiguousarray(vbox_g), np.ascontiguousarray(tbox), int(block),
+                      np.ascontiguousarray(vis_arr[a:b] if use_vis else vis_arr), use_vis,
+                      np.ascontiguousarray(app, bool), steps[a:b], fracs[a:b])
     return steps, fracs
 
 

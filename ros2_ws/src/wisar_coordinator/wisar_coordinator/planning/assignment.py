@@ -62,7 +62,8 @@ def _trivial(c) -> AssignmentResult | None:
     if n > m:
         return AssignmentResult(False, f'{n} vehicles but only {m} tasks', np.empty(0, int),
                                 np.empty(0, int), np.inf, np.inf)
-    if _perfect(np.isfinite(c)) is None:
+    finite = np.isfinite(c)
+    if not finite.all() and _perfect(finite) is None:  # (with no forbidden pair, n <= m is enough)
         return AssignmentResult(False, 'no assignment avoids the forbidden pairs',
                                 np.empty(0, int), np.empty(0, int), np.inf, np.inf)
     return None

@@ -36,6 +36,46 @@ def ops_for(curves) -> 'CurveOps':
     return ops
 
 
+_TABLES: dict = {}  # id(radius array) -> (weak reference to it, its derived tables)
+
+
+def _tables(radius_m):
+    """The tables derived from a radius array ``(nt, np, nb)``, computed once per array:
+    the table padded with its first bearing ``(nt, np, nb + 1)``, the curve lengths
+    ``(nt, np)`` (closed polygon through the bearing nodes, as :meth:`IsoCurves.length`
+    draws it) and the largest radius change of each time cell ``(nt - 1,)``.  Curves moved
+    to a clue on flat ground (:meth:`IsoCurves.with_origin`) share their array, hence these."""
+    hit = _TABLES.get(id(radius_m))
+    if hit is not None and hit[0]() is radius_m:
+        return hit[1]
+    r0 = radius_m
+    table = np.concatenate([r0, r0[:, :, :1]], axis=2)
+    r1 = table[:, :, 1:]  # the next bearing's radius (wrapping)
+    # sqrt(max(r0 r0 + r1 r1 - 2 r0 r1 cos, 0)) in place, in that order of operations.
+    seg = r0 * r0
+    seg += r1 * r1
+    tmp = np.multiply(r0, 2.0)
+    tmp *= r1
+    tmp *= math.cos(TWO_PI / r0.shape[2])
+    seg -= tmp
+    np.maximum(seg, 0.0, out=seg)
+    np.sqrt(seg, out=seg)
+    if r0.shape[0] > 1:
+        np.subtract(r0[1:], r0[:-1], out=tmp[:-1])
+        np.abs(tmp[:-1], out=tmp[:-1])
+        dr_max = tmp[:-1].max(axis=(1, 2))
+    else:
+        dr_max = np.zeros(0)
+    out = (table, seg.sum(axis=2), dr_max)
+    for key in [k for k, (ref, _) in _TABLES.items() if ref() is None]:
+        del _TABLES[key]
+    try:
+        _TABLES[id(radius_m)] = (weakref.ref(radius_m), out)
+    except TypeError:  # an array type without weak references: no sharing
+        pass
+    return out
+
+
 class CurveOps:
     """Fast lane-wise evaluations of ``x_c(theta, t, p)``.
 
@@ -49,19 +89,10 @@ class CurveOps:
         self.nb = curves.bearings_rad.size
         self.dth = TWO_PI / self.nb
         self.lkp = curves.lkp
-        self.table = np.concatenate([curves.radius_m, curves.radius_m[:, :, :1]], axis=2)
+        self.table, self.length_table, dr_max = _tables(curves.radius_m)
         self._flat = self.table.reshape(-1)
-        nt = self.times.size
-        if nt > 1:
-            dr = np.diff(curves.radius_m, axis=0) / np.diff(self.times)[:, None, None]
-            self.growth_max_mps = float(max(np.max(np.abs(dr)), 0.0))
-        else:
-            self.growth_max_mps = 0.0
-        # Closed polygon through the bearing nodes, as IsoCurves.length draws it.
-        r0 = curves.radius_m
-        r1 = np.roll(r0, -1, axis=2)
-        seg = np.sqrt(np.maximum(r0 * r0 + r1 * r1 - 2.0 * r0 * r1 * math.cos(self.dth), 0.0))
-        self.length_table = seg.sum(axis=2)  # (nt, np)
+        self.growth_max_mps = (float(max(np.max(dr_max / np.diff(self.times)), 0.0))
+                               if self.times.size > 1 else 0.0)
         self._p_uniform = _uniform(self.pcts)
         self._t_uniform = _uniform(self.times) if self.times.size > 1 else None
 

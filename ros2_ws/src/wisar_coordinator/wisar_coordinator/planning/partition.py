@@ -100,6 +100,7 @@ class _Sweeps:
         self.Cfor: dict = {}  # (c, a, b) -> C or None
         self.det: dict = {}  # (c, a, b) -> bool (N,)
         self.traj: dict = {}
+        self.bands: dict = {}  # (a, b) -> skipped bands
 
     def _transit(self, c, a):
         key = (c, a)
@@ -112,7 +113,10 @@ class _Sweeps:
         return self.transit[key]
 
     def _bands(self, c, a, b):
-        return skip_bands(self.curves, self.skip, self.half, self.t_mid, a, b)
+        key = (a, b)  # the bands do not depend on the UAV
+        if key not in self.bands:
+            self.bands[key] = skip_bands(self.curves, self.skip, self.half, self.t_mid, a, b)
+        return self.bands[key]
 
     def ensure(self, needed):
         """Compute the sweeps of ``needed`` = iterable of (class, a, b)."""
@@ -144,8 +148,11 @@ class _Sweeps:
         if items:
             res = self._run(items, [it[8] for it in items], self.t_end, record=False)
             E = res['e_at_limit']
+        by_start: dict = {}
+        for m, it in enumerate(items):
+            by_start.setdefault((it[0], it[1]), []).append(m)
         for c, a, b in keys:
-            rows = [m for m, it in enumerate(items) if it[0] == c and it[1] == a]
+            rows = by_start.get((c, a), [])
             if not rows:
                 self.Cfor[(c, a, b)] = None
                 continue

@@ -198,14 +198,19 @@ def skip_bands(curves, skip_pct, halfwidth_m, t_mid, p_lo, p_hi):
     ``(p_lo, p_hi)``; bands reaching ``p_lo`` or ``p_hi`` are dropped (there is nothing to
     skip to)."""
     bands = []
+    # The half-widths in percent depend on the curve and the time only: computed once.
+    memo = ops_for(curves).__dict__.setdefault('band_halfwidths', {})
     for pg in sorted(float(p) for p in skip_pct):
         if not p_lo < pg < p_hi:
             continue
-        dp = 0.5
-        pa, pb = max(pg - dp, 0.0), min(pg + dp, 100.0)
-        drdp = (float(curves.mean_radius(t_mid, pb)) - float(curves.mean_radius(t_mid, pa))) \
-            / (pb - pa)
-        w = halfwidth_m / drdp if drdp > 1e-9 else 0.0
+        key = (pg, float(halfwidth_m), float(t_mid))
+        if key not in memo:
+            dp = 0.5
+            pa, pb = max(pg - dp, 0.0), min(pg + dp, 100.0)
+            drdp = (float(curves.mean_radius(t_mid, pb))
+                    - float(curves.mean_radius(t_mid, pa))) / (pb - pa)
+            memo[key] = halfwidth_m / drdp if drdp > 1e-9 else 0.0
+        w = memo[key]
         lo, hi = pg - w, pg + w
         if hi - lo <= 1e-9 or lo <= p_lo or hi >= p_hi:
             continue

@@ -573,7 +573,7 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
     costs keep the team's order).  The UGVs of a curve then take evenly spaced join
     bearings, the set rotated (``n_rotations`` trials, the staggered :func:`curve_slots`
     offset first) and matched to the UGVs so that their total approach time is least."""
-    from .assignment import min_time_assignment
+    from .assignment import AssignmentResult, min_time_assignment
 
     pcts = [float(p) for p in curves_pct]
     counts = [int(c) for c in per_curve]
@@ -582,10 +582,22 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
     th = TWO_PI * np.arange(n_bearings) / n_bearings
     T = np.empty((len(ugvs), len(pcts), n_bearings))
     memo: dict = {}
+    tg = np.stack([np.repeat(pcts, n_bearings), np.tile(th, len(pcts))], axis=-1)
+    keys = list(dict.fromkeys((tuple(u.start), float(u.speed_mps)) for u in ugvs))
+    if _flat(terrain) and keys:
+        # Eq. 11 for every UGV start and target at once (elementwise, as approach_times).
+        ops = ops_for(curves)
+        k = tg.shape[0]
+        st = np.array([start for start, _ in keys], float)
+        tau = ops.intercept_time(np.tile(tg[:, 1], len(keys)), np.tile(tg[:, 0], len(keys)),
+                                 np.repeat(st[:, 0], k), np.repeat(st[:, 1], k),
+                                 np.full(k * len(keys), float(t0_s)),
+                                 np.repeat([v for _, v in keys], k).astype(float))
+        for m, key in enumerate(keys):
+            memo[key] = tau[m * k:(m + 1) * k].reshape(len(pcts), n_bearings)
     for i, u in enumerate(ugvs):
         key = (tuple(u.start), float(u.speed_mps))
         if key not in memo:
-            tg = np.stack([np.repeat(pcts, n_bearings), np.tile(th, len(pcts))], axis=-1)
             tau, _ = approach_times(curves, terrain, u.start, t0_s, u.speed_mps, tg, grids=grids)
             memo[key] = tau.reshape(len(pcts), n_bearings)
         T[i] = memo[key]
@@ -596,16 +608,28 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
         raise ValueError(f'UGV assignment: {res.message}')
     curve_of = {int(r): int(cols[c]) for r, c in zip(res.rows, res.cols)}
     out = {}
+    th_closed = np.append(th, TWO_PI)
     for j, (p, n) in enumerate(zip(pcts, counts)):
         members = sorted(i for i, jj in curve_of.items() if jj == j)
         base = TWO_PI * ((j * SLOT_STAGGER) % 1.0)
+        offs = base + TWO_PI * np.arange(n_rotations) / (n_rotations * n)
+        bears = (offs[:, None] + TWO_PI * np.arange(n) / n) % TWO_PI  # (rotations, n)
+        # Approach time of each member to each bearing of each rotation, (members, rot, n).
+        costs = np.stack([np.interp(bears, th_closed, np.append(T[i, j], T[i, j, 0]))
+                          for i in members])
         best = None
-        for r in range(n_rotations):
-            off = base + TWO_PI * r / (n_rotations * n)
-            bear = (off + TWO_PI * np.arange(n) / n) % TWO_PI
-            cost = np.array([[np.interp(b, np.append(th, TWO_PI), np.append(T[i, j], T[i, j, 0]))
-                              for b in bear] for i in members])
-            a = min_time_assignment(cost)
+        if n == 1 and np.isfinite(costs).all():
+            # One UGV on the curve: each rotation's assignment is the single pair.
+            r = 0
+            for rr in range(1, n_rotations):
+                if costs[0, rr, 0] < costs[0, r, 0] - 1e-6:
+                    r = rr
+            best = (float(costs[0, r, 0]), bears[r], AssignmentResult(
+                True, 'ok', np.zeros(1, int), np.zeros(1, int), float(costs[0, r, 0]),
+                float(costs[0, r, 0])))
+        for r in range(n_rotations if best is None else 0):
+            bear = bears[r]
+            a = min_time_assignment(costs[:, r])
             total = a.total
             if best is None or total < best[0] - 1e-6:
                 best = (total, bear, a)
