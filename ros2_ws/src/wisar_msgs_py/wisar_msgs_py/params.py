@@ -23,10 +23,12 @@ import yaml
 
 from wisar_msgs_py.scenario import Scenario, load_scenario
 from wisar_msgs_py.topics import (COORDINATOR_NODE, HEARTBEAT_PERIOD_S, HEARTBEAT_TIMEOUT_S,
-                                  STEP_TIMEOUT_S, WORLD_NODE, is_vehicle_name,
+                                  RECORDER_NODE, STEP_TIMEOUT_S, WORLD_NODE, is_vehicle_name,
                                   vehicle_namespace)
 
-ROLES = ('world', 'coordinator', 'uav', 'ugv')
+ROLES = ('world', 'coordinator', 'uav', 'ugv', 'recorder')
+#: The roles that take part in the search (the recorder only listens).
+TEAM_ROLES = ('world', 'coordinator', 'uav', 'ugv')
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,8 @@ PARAMETERS = (
               minimum=0.05, maximum=60.0),
     ParamSpec('startup_timeout_s', float, 120.0,
               'How long (s of wall time) the world waits for every node to be ready before '
-              'it starts without the missing ones.', roles=('world', 'coordinator'),
+              'it starts without the missing ones (a missing node whose heartbeat says it is '
+              'busy, e.g. planning, is waited for).', roles=('world', 'coordinator'),
               minimum=1.0, maximum=3600.0),
     ParamSpec('step_timeout_s', float, STEP_TIMEOUT_S,
               'A live vehicle whose report of the step under way is this late (s of steady '
@@ -79,6 +82,15 @@ PARAMETERS = (
     ParamSpec('markers_period_s', float, 60.0,
               'Simulated seconds between two publications of the iso-probability curves.',
               roles=('coordinator',), minimum=1.0, maximum=1e5),
+    ParamSpec('recorder', str, '',
+              'Name of the run\'s recorder node (empty: none).  With one, this node is ready '
+              'only once each of its publishers has matched the recorder\'s subscription, '
+              'and the world and the coordinator wait for the recorder\'s ready heartbeat '
+              'before they start, so that the recording misses nothing.',
+              roles=TEAM_ROLES),
+    ParamSpec('bag_dir', str, '',
+              'Directory of the rosbag2 bag to write (it must not exist yet).',
+              roles=('recorder',)),
 )
 
 
@@ -104,6 +116,8 @@ class NodeSettings:
     step_timeout_s: float = STEP_TIMEOUT_S
     failsafe_hold_s: float = 10.0
     markers_period_s: float = 60.0
+    recorder: str = ''
+    bag_dir: str = ''
 
     def __post_init__(self):
         if self.role not in ROLES:
@@ -116,6 +130,11 @@ class NodeSettings:
                                  f'got {self.vehicle!r}')
         if not self.scenario:
             raise ValueError('scenario: must not be empty')
+        if self.role == 'recorder' and not self.bag_dir:
+            raise ValueError('bag_dir: must name the directory of the bag to write')
+        if self.recorder and self.recorder != RECORDER_NODE:
+            raise ValueError(f'recorder: must be {RECORDER_NODE!r} or empty, got '
+                             f'{self.recorder!r}')
 
     @property
     def lockstep(self) -> bool:
@@ -145,7 +164,7 @@ class NodeSettings:
 
 def node_name(role: str) -> str:
     return {'world': WORLD_NODE, 'coordinator': COORDINATOR_NODE, 'uav': 'uav_node',
-            'ugv': 'ugv_node'}[role]
+            'ugv': 'ugv_node', 'recorder': RECORDER_NODE}[role]
 
 
 def check_value(p: ParamSpec, v):
@@ -167,8 +186,9 @@ def check_value(p: ParamSpec, v):
 
 def settings_to_params(settings: NodeSettings) -> dict:
     """The ``ros__parameters`` mapping of one node.  ``use_sim_time`` is on for every node
-    but the world, which publishes ``/clock`` and has no use for its own echo."""
-    out: dict[str, Any] = {'use_sim_time': settings.role != 'world'}
+    but the world, which publishes ``/clock`` and has no use for its own echo, and the
+    recorder, which reads ``/clock`` itself (its log times) and needs no clock callbacks."""
+    out: dict[str, Any] = {'use_sim_time': settings.role not in ('world', 'recorder')}
     for p in specs_for(settings.role):
         v = getattr(settings, p.name)
         out[p.name] = float(v) if p.type is float else v

@@ -1,6 +1,7 @@
 """``wisar_team`` (``scripts/run_team.sh``): run a simulated search with the ROS 2 team.
 
     run_team.sh [--scenario NAME|FILE] [--seed S] [--summary FILE] [--realtime-factor X]
+                [--record DIR] [--web PORT [--host HOST]]
 
 It checks the scenario first (a bad one is refused with one line naming the key and the
 problem, exit code 2, before any node starts), builds its terrain and curves once (so the
@@ -18,6 +19,11 @@ within :data:`STOP_BUDGET_S`, and reaps them all (no orphans, no zombies).  A fa
 (status ``failed``) is told in one line on stderr that names the node and what happened: the
 exception and where it was raised, or the signal that killed it.  A vehicle that dies is not
 an error (the coordinator re-plans without it).
+
+``--record DIR`` adds the recorder node (:mod:`wisar_sim.recorder_node`: every topic into the
+rosbag2 bag ``DIR``), which the team waits for before the search starts; ``--web PORT`` adds
+the live map (:mod:`wisar_sim.web.server`, http://127.0.0.1:PORT/).  Both are children like
+the nodes, and are stopped after them, so that they see everything the team published.
 
 Exit codes: 0 search completed (found or not), 1 run failed (a node failed to start, the
 world died, ``--max-wall-s`` passed), 2 bad command line or scenario, 130 interrupted by
@@ -56,7 +62,12 @@ EXECUTABLES = {
     'coordinator': ('coordinator_node', 'wisar_coordinator.node'),
     'uav': ('uav_node', 'wisar_agents.uav_node'),
     'ugv': ('ugv_node', 'wisar_agents.ugv_node'),
+    'vehicles': ('vehicle_container', 'wisar_agents.container'),
+    'recorder': ('recorder_node', 'wisar_sim.recorder_node'),
+    'web': ('wisar_watch', 'wisar_sim.web.server'),
 }
+#: Children that watch the team rather than take part: started after it, stopped after it.
+EXTRA_CHILDREN = ('recorder', 'web')
 
 
 class UsageError(Exception):
@@ -91,8 +102,24 @@ def parse_args(argv):
     p.add_argument('--step-timeout-s', type=float, default=None, metavar='T',
                    help='a vehicle that still beats but whose report is this late (s of wall '
                         'time) is stuck and declared lost (default: 20)')
+    p.add_argument('--vehicles-per-process', type=int, default=None, metavar='K',
+                   help='run K vehicle nodes in each process, on one executor (default: '
+                        'one per process up to 16 vehicles, else enough for about 12 '
+                        'vehicle processes)')
     p.add_argument('--quiet', action='store_true', help='print only the summary')
+    p.add_argument('--record', type=Path, default=None, metavar='DIR',
+                   help='record every topic of the team into the rosbag2 bag DIR (MCAP '
+                        'storage; DIR must not exist)')
+    p.add_argument('--web', type=int, default=None, metavar='PORT',
+                   help='serve the live map at http://HOST:PORT/')
+    p.add_argument('--host', default='127.0.0.1',
+                   help='address the live map binds to (default: 127.0.0.1, this machine only)')
     a = p.parse_args(argv)
+    if a.record is not None and a.record.exists():
+        raise UsageError(f'--record: {a.record} already exists (a bag goes into a new '
+                         f'directory)')
+    if a.web is not None and not 1 <= a.web <= 65535:
+        raise UsageError(f'--web: must be a port number between 1 and 65535, got {a.web}')
     if a.seed is not None and not 0 <= a.seed <= 2 ** 31 - 1:
         raise UsageError(f'--seed: must be between 0 and {2 ** 31 - 1}, got {a.seed}')
     if a.realtime_factor is not None and not (math.isfinite(a.realtime_factor)
@@ -103,6 +130,9 @@ def parse_args(argv):
         raise UsageError(f'--max-wall-s: must not be negative, got {a.max_wall_s!r}')
     if not (math.isfinite(a.startup_timeout_s) and a.startup_timeout_s >= 1):
         raise UsageError(f'--startup-timeout-s: must be at least 1, got {a.startup_timeout_s!r}')
+    if a.vehicles_per_process is not None and not 1 <= a.vehicles_per_process <= 1000:
+        raise UsageError(f'--vehicles-per-process: must be between 1 and 1000, '
+                         f'got {a.vehicles_per_process}')
     if a.step_timeout_s is not None and not (math.isfinite(a.step_timeout_s)
                                              and 0.5 <= a.step_timeout_s <= 3600):
         raise UsageError(f'--step-timeout-s: must be between 0.5 and 3600, '
@@ -164,18 +194,7 @@ class Child:
 
     def group_alive(self) -> bool:
         """Whether any process of the child's group is still running (not a zombie)."""
-        for entry in os.listdir('/proc'):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f'/proc/{entry}/stat', 'rb') as f:
-                    data = f.read().decode('utf-8', 'replace')
-            except OSError:
-                continue
-            fields = data[data.rindex(')') + 2:].split()
-            if int(fields[2]) == self.pid and fields[0] not in ('Z', 'X'):
-                return True
-        return False
+        return self.pid in live_groups([self.pid])
 
     def tail(self, n: int = 12) -> str:
         try:
@@ -183,6 +202,26 @@ class Child:
         except OSError:
             return ''
         return '\n'.join(lines[-n:])
+
+
+#: Up to this many vehicles, each runs in a process of its own by default.
+ONE_PER_PROCESS_UP_TO = 16
+#: Above it, the vehicles are shared among about this many processes by default.
+VEHICLE_PROCESSES = 12
+
+
+def vehicle_groups(names, per_process: int | None = None) -> list[list[str]]:
+    """The vehicles of each vehicle process, in team order: ``per_process`` each (the last
+    group may be smaller), or by default one each for a team of up to
+    :data:`ONE_PER_PROCESS_UP_TO` and otherwise about :data:`VEHICLE_PROCESSES` groups of
+    equal size (each process costs ~230 MB and its share of the 2 cores: start-up, discovery
+    and its executor's turns)."""
+    names = list(names)
+    if per_process is None:
+        per_process = (1 if len(names) <= ONE_PER_PROCESS_UP_TO
+                       else math.ceil(len(names) / VEHICLE_PROCESSES))
+    k = max(1, int(per_process))
+    return [names[i:i + k] for i in range(0, len(names), k)]
 
 
 def _executable_label(name: str) -> str | None:
@@ -207,14 +246,46 @@ def _executable(role: str, name: str = '') -> list:
     return [found] if found else [sys.executable, '-m', module]
 
 
-def stop_children(children, log=None) -> dict:
+def live_groups(pgids) -> set:
+    """The process groups of ``pgids`` that still have a running (not zombie) process, from
+    one pass over ``/proc``."""
+    want = set(pgids)
+    alive = set()
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat', 'rb') as f:
+                data = f.read().decode('utf-8', 'replace')
+        except OSError:
+            continue
+        fields = data[data.rindex(')') + 2:].split()
+        g = int(fields[2])
+        if g in want and fields[0] not in ('Z', 'X'):
+            alive.add(g)
+    return alive
+
+
+def stop_children(children, log=None, took=None) -> dict:
     """SIGINT every live group, then SIGTERM, then SIGKILL; reap everyone.  Returns the last
-    signal each child needed (by name)."""
+    signal each child needed (by name); ``took`` (a dict), if given, receives the seconds
+    each child took to be gone after the first signal."""
     used = {}
+    t0 = time.monotonic()
     waves = ((signal.SIGINT, SIGINT_GRACE_S), (signal.SIGTERM, SIGTERM_GRACE_S),
              (signal.SIGKILL, STOP_BUDGET_S - SIGINT_GRACE_S - SIGTERM_GRACE_S))
+
+    def gone(cs):
+        alive = live_groups(c.pid for c in cs)
+        out = [c for c in cs if c.reap() and c.pid not in alive]
+        if took is not None:
+            for c in out:
+                took.setdefault(c.name, round(time.monotonic() - t0, 3))
+        return out
+
     for signum, grace in waves:
-        live = [c for c in children if not c.reap() or c.group_alive()]
+        done = {c.name for c in gone(children)}
+        live = [c for c in children if c.name not in done]
         if not live:
             break
         for c in live:
@@ -224,9 +295,9 @@ def stop_children(children, log=None) -> dict:
             used[c.name] = signal.Signals(signum).name
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline:
-            if all(c.reap() and not c.group_alive() for c in live):
+            if len(gone(live)) == len(live):
                 break
-            time.sleep(0.02)
+            time.sleep(0.05)
     for c in children:
         if not c.reap():
             c.signal_group(signal.SIGKILL)
@@ -270,7 +341,10 @@ class Supervisor:
         self.quiet = args.quiet
         self.failed_start: Child | None = None
         self.failure: dict | None = None
+        self.node_pid: dict = {}  # node name -> the pid of its process
         self.stopped_with: dict = {}  # node -> the last signal its stop needed
+        self.stop_s: dict = {}  # node -> seconds from its first stop signal until it was gone
+        self.plan_s: float | None = None  # the initial team plan: built or loaded (s)
         self.bad_events = 0  # malformed messages on /search/events, dropped
 
     def log(self, text: str):
@@ -289,8 +363,17 @@ class Supervisor:
         if Path(scenario).exists():
             scenario = str(Path(scenario).resolve())
         from wisar_coordinator.node import write_context_cache
-        cache = write_context_cache(self.ctx, self.run_dir / 'context')
+        from wisar_sim.tasks import team_plan
+        # The initial team plan once, from the plan cache when a run or a comparison of the
+        # same scenario (and code) made it before; the coordinator maps it in.
+        t0 = time.monotonic()
+        plan = team_plan(self.ctx, self.scenario.method)
+        self.plan_s = time.monotonic() - t0
+        self.log(f'team plan ({self.scenario.method}) ready in {self.plan_s:.1f} s')
+        cache = write_context_cache(self.ctx, self.run_dir / 'context', plan=plan)
         common = dict(scenario=scenario, seed=seed, context_cache=str(cache))
+        if self.args.record is not None:
+            common['recorder'] = 'recorder'
         out = {}
         specs = [('world', '', dict(realtime_factor=rtf,
                                     startup_timeout_s=float(self.args.startup_timeout_s))),
@@ -298,6 +381,8 @@ class Supervisor:
                                           **({} if self.args.step_timeout_s is None else
                                              {'step_timeout_s': self.args.step_timeout_s})))]
         specs += [(v.kind, v.name, {}) for v in self.ctx.vehicles]
+        if self.args.record is not None:
+            specs.append(('recorder', '', dict(bag_dir=str(self.args.record.resolve()))))
         for role, vehicle, extra in specs:
             st = NodeSettings(role=role, vehicle=vehicle, **common, **extra)
             name = vehicle or role
@@ -309,13 +394,36 @@ class Supervisor:
         env = dict(os.environ)
         env.setdefault('PYTHONUNBUFFERED', '1')
         env.pop('ROS_LOCALHOST_ONLY', None)
+        groups = vehicle_groups([v.name for v in self.ctx.vehicles],
+                                self.args.vehicles_per_process)
+        grouped = {n: g for g in groups if len(g) > 1 for n in g}
         for name, (st, path) in params.items():
+            if name in grouped:
+                g = grouped[name]
+                if name != g[0]:
+                    continue  # started with the first of its group
+                cname = f'vehicles_{groups.index(g) + 1}'
+                argv = _executable('vehicles', cname) + ['--vehicles', ','.join(g),
+                                                         '--ros-args']
+                for n in g:
+                    argv += ['--params-file', str(params[n][1])]
+                self.children.append(Child(cname, argv, self.run_dir / f'{cname}.log', env))
+                self.node_pid.update({n: self.children[-1].pid for n in g})
+                self.log(f'{cname}: {", ".join(g)}')
+                continue
             argv = _executable(st.role, name) + ['--ros-args', '--params-file', str(path)]
             if st.role in ('uav', 'ugv'):
                 argv += ['-r', f'__ns:={st.namespace}']
             self.children.append(Child(name, argv, self.run_dir / f'{name}.log', env))
-        (self.run_dir / 'pids.json').write_text(json.dumps(
-            {c.name: c.pid for c in self.children}, indent=1))
+            self.node_pid[name] = self.children[-1].pid
+        if self.args.web is not None:
+            argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
+                                         '--scenario', params['world'][0].scenario]
+            self.children.append(Child('web', argv, self.run_dir / 'web.log', env))
+        # every node by its name (vehicles of a container: the container's pid), and the
+        # processes by theirs
+        self.node_pid.update({c.name: c.pid for c in self.children})
+        (self.run_dir / 'pids.json').write_text(json.dumps(self.node_pid, indent=1))
 
     # ------------------------------------------------------------------ watch
     def _observer(self, context):
@@ -354,10 +462,18 @@ class Supervisor:
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.start()
-            self.log(f'started {len(self.children)} nodes (logs in {self.run_dir})')
+            nodes = sum(1 for n in self.node_pid if not n.startswith('vehicles_'))
+            self.log(f'started {nodes} nodes in {len(self.children)} processes '
+                     f'(logs in {self.run_dir})')
             status = self._watch()
         finally:
-            self.stopped_with = stop_children(self.children, self.log)
+            # the team first, then those who watch it (the recorder takes what is left)
+            self.stopped_with = stop_children(
+                [c for c in self.children if c.name not in EXTRA_CHILDREN], self.log,
+                took=self.stop_s)
+            self.stopped_with.update(stop_children(
+                [c for c in self.children if c.name in EXTRA_CHILDREN], self.log,
+                took=self.stop_s))
             # the mapped terrain and curves (~60 MB) are of no use once the nodes are gone
             shutil.rmtree(self.run_dir / 'context', ignore_errors=True)
             for s, h in old.items():
@@ -491,12 +607,20 @@ class Supervisor:
             'reason': self.end_event.get('reason') if self.end_event else None,
             'failure': self.failure,
             'vehicles': len(self.ctx.vehicles),
+            'processes': len(self.children),
             'lost': lost,
             'cpu_s': {c.name: (round(c.cpu_s, 3) if c.cpu_s is not None else None)
                       for c in self.children},
             'exit_codes': {c.name: c.returncode for c in self.children},
             'stopped_with': dict(self.stopped_with),
+            'stop_s': dict(self.stop_s),
+            'startup_s': (round(self.clock_first[0] - self.t0, 3) if self.clock_first
+                          else None),
+            'plan_s': round(self.plan_s, 3) if self.plan_s is not None else None,
             'run_dir': str(self.run_dir),
+            'bag': str(self.args.record) if self.args.record is not None else None,
+            'web': (f'http://{self.args.host}:{self.args.web}/' if self.args.web is not None
+                    else None),
             'events': self.events,
             'bad_events': self.bad_events,
         }
@@ -527,6 +651,8 @@ class Supervisor:
                  f'  {s["vehicles"]} vehicles'
                  + (f', lost: {", ".join(s["lost"])}' if s['lost'] else ', none lost')
                  + f'; {len(s["events"])} events; logs in {s["run_dir"]}']
+        if s['bag']:
+            lines.append(f'  bag: {s["bag"]}')
         if self.args.summary is not None:
             lines.append(f'  summary: {self.args.summary}')
         print('\n'.join(lines), flush=True)
