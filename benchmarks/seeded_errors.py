@@ -53,6 +53,8 @@ UAVB = 'wisar_agents/uav.py'
 GUI = 'wisar_agents/guidance.py'
 SPI = 'wisar_coordinator/planning/spiral.py'
 AM1 = 'wisar_coordinator/planning/am1.py'
+SWK = 'wisar_coordinator/planning/sweep_kernel.py'
+CTK = 'wisar_coordinator/contact_kernel.py'
 
 T_UAV = ['tests/test_planning_uav.py']
 T_UGV = ['tests/test_planning_ugv.py']
@@ -64,6 +66,8 @@ T_GUI = ['tests/test_guidance.py']
 T_MOT = ['tests/test_motion.py']
 T_ISO = ['tests/test_isoprob.py']
 T_COV = ['tests/test_coverage.py']
+#: The compiled kernels against their numpy references (a seed in either one breaks them).
+T_SPEED = ['tests/test_speed_kernels.py']
 
 
 @dataclass
@@ -88,9 +92,9 @@ SEEDS = [
     # ---- the five places named as unguarded
     Seed('eq14-no-vtmax', 'eq. 14', 'drop the `- v_tmax` term of v_perp_min', UAV,
          one('va / np.maximum(ops.length(ta, p_now), 1e-9) - vt[sel]',
-             'va / np.maximum(ops.length(ta, p_now), 1e-9)'), T_UAV),
+             'va / np.maximum(ops.length(ta, p_now), 1e-9)'), T_UAV + T_SPEED),
     Seed('eq14-4r', 'eq. 14', '4 r instead of 2 r in v_perp_min', UAV,
-         one('vmin = 2.0 * rad[sel]', 'vmin = 4.0 * rad[sel]'), T_UAV),
+         one('vmin = 2.0 * rad[sel]', 'vmin = 4.0 * rad[sel]'), T_UAV + T_SPEED),
     Seed('eq15-largest-B', 'eq. 15', 'choose the curve count of largest B', UGV,
          [[("best = min(range(len(rows)), key=lambda i: (rows[i]['B'], rows[i]['n']))",
             "best = max(range(len(rows)), key=lambda i: (rows[i]['B'], rows[i]['n']))")],
@@ -108,6 +112,12 @@ SEEDS = [
     Seed('am2-fixed-heading', 'AM-2 (Sec. 5.2)', 'AM-2 always takes the first heading', AM2,
          [[('h = int(np.argmax(gain))', 'h = 0')],
           [('best = int(np.argmax(gain))', 'best = 0')]], T_TEAM),
+    Seed('am2-forgets', 'AM-2 (Sec. 5.2)', 'AM-2 re-plan starts a fresh belief', AM2,
+         one('    kept = previous_belief(previous, curves, t0, o)\n', '    kept = None\n'),
+         T_SPEED),
+    Seed('am2-kept-unswept', 'AM-2 (Sec. 5.2)', 'AM-2 re-plan keeps the particles already '
+         'swept', AM2, one('        w = bel.weights_at(t0)\n',
+                           '        w = np.ones(part.shape[0])\n'), T_SPEED),
     Seed('clue-detections', 'Sec. 4.3', 'UAV-to-range assignment by sample detections '
          '(the former default)', PART,
          one("assignment: str = 'bottleneck'", "assignment: str = 'detections'"), T_TEAM),
@@ -116,20 +126,42 @@ SEEDS = [
              "*, estimator: str = 'unbiased') -> DMaxEstimate:"), T_TRK),
     # ---- UAV range planner
     Seed('eq10-double-dtheta', 'eq. 10', 'bearing advances 2 dtheta for C dtheta of '
-         'percentile', UAV, one('th1 = tha + dth\n', 'th1 = tha + 2.0 * dth\n'), T_UAV),
+         'percentile', UAV, one('th1 = tha + dth\n', 'th1 = tha + 2.0 * dth\n'),
+         T_UAV + T_SPEED),
     Seed('eq11-static-dest', 'eqs. 11-12', 'destination taken at t0, not t0 + dt', OPS,
          [[('A = v2t - gr * gr', 'A = v2t'), ('Bh = gr * (rc - qq)', 'Bh = 0.0 * gr'),
            ('rad[todo[ok]] = (rc + gr * dt)[ok]', 'rad[todo[ok]] = (rc + 0.0 * dt)[ok]')]],
-         T_UAV),
+         T_UAV + T_SPEED),
     Seed('eq14-inverted', 'eq. 14', 'constrain the steps that are fast enough', UAV,
-         one('cons = vperp < vmin_eff - 1e-9', 'cons = vperp > vmin_eff - 1e-9'), T_UAV),
+         one('cons = vperp < vmin_eff - 1e-9', 'cons = vperp > vmin_eff - 1e-9'),
+         T_UAV + T_SPEED),
     Seed('eq14-clockwise', 'eq. 14', 'held heading turned clockwise', UAV,
          [[('hx = nx[ci] * af - ny[ci] * sq', 'hx = nx[ci] * af + ny[ci] * sq'),
-           ('hy = ny[ci] * af + nx[ci] * sq', 'hy = ny[ci] * af - nx[ci] * sq')]], T_UAV),
+           ('hy = ny[ci] * af + nx[ci] * sq', 'hy = ny[ci] * af - nx[ci] * sq')]],
+         T_UAV + T_SPEED),
+    # ---- the same errors in the compiled sweep (the planners' path)
+    Seed('eq14-no-vtmax-compiled', 'eq. 14', 'compiled sweep: drop the `- v_tmax` term', SWK,
+         one('_length(ltab, times, pcts, t_step, p_step, ta, p_now), 1e-9) - vt[i]',
+             '_length(ltab, times, pcts, t_step, p_step, ta, p_now), 1e-9)'), T_UAV),
+    Seed('eq14-4r-compiled', 'eq. 14', 'compiled sweep: 4 r instead of 2 r in v_perp_min',
+         SWK, one('vmin = 2.0 * rad[i] * va', 'vmin = 4.0 * rad[i] * va'), T_UAV),
+    Seed('eq10-double-dtheta-compiled', 'eq. 10', 'compiled sweep: bearing advances '
+         '2 dtheta', SWK, one('th1 = tha + dth\n', 'th1 = tha + 2.0 * dth\n'), T_UAV),
+    Seed('eq11-static-dest-compiled', 'eqs. 11-12', 'compiled sweep: destination taken at '
+         't0', SWK, [[('A = v2 - gr * gr', 'A = v2'), ('Bh = gr * (rc - q)', 'Bh = 0.0 * gr'),
+                      ('return dt, rc + gr * dt', 'return dt, rc + 0.0 * dt')]], T_UAV),
+    Seed('eq14-inverted-compiled', 'eq. 14', 'compiled sweep: constrain the steps that are '
+         'fast enough', SWK, one('if vperp < vmin_eff - 1e-9:', 'if vperp > vmin_eff - 1e-9:'),
+         T_UAV),
+    Seed('eq14-clockwise-compiled', 'eq. 14', 'compiled sweep: held heading turned clockwise',
+         SWK, [[('hx = nx * af - ny * sq', 'hx = nx * af + ny * sq'),
+                ('hy = ny * af + nx * sq', 'hy = ny * af - nx * sq')]], T_UAV),
     Seed('transit-latest', 'Sec. 4.1.1', 'transit to the start curve at the latest bearing',
          UAV, one('k = int(np.nanargmin(dt))', 'k = int(np.nanargmax(dt))'), T_UAV + T_TEAM),
     Seed('skip-band-double', 'Sec. 4.1.1', 'skipped band twice the half-width each side',
-         UAV, one('w = halfwidth_m / drdp if', 'w = 2.0 * halfwidth_m / drdp if'), T_UAV),
+         UAV, [[('w = halfwidth_m / drdp if', 'w = 2.0 * halfwidth_m / drdp if')],
+               [('memo[key] = halfwidth_m / drdp if', 'memo[key] = 2.0 * halfwidth_m / drdp if')]],
+         T_UAV),
     Seed('resume-from-here', 'Sec. 4.2.3', 'resume from the current percentile, not the one '
          'left', UAVB, one('    if uav.left_at is not None:\n', '    if False:\n'), T_BEH),
     # ---- UGV planning
@@ -207,6 +239,17 @@ SEEDS = [
          'nearest sample', COV,
          one('late = np.nan_to_num(frac, nan=0.0) > 0.5',
              'late = np.nan_to_num(frac, nan=0.0) > 1.5'), T_COV),
+    Seed('trees-start-sample-compiled', 'Sec. 2.1 (a)', 'compiled contact check: visibility '
+         'at the interval start', CTK,
+         one('seen = vis[i, k + 1] if frac > 0.5 else vis[i, k]',
+             'seen = vis[i, k + 1] if frac > 1.5 else vis[i, k]'), T_COV),
+    Seed('eq2-start-only-compiled', 'eq. 2', 'compiled contact check: contact only when an '
+         'interval starts inside the disk', CTK,
+         one('if not (bq < 0.0 and disc >= 0.0):', 'if True:'), T_COV),
+    Seed('contact-late-block', 'eq. 2', 'compiled contact check: the last contact of a '
+         'block, not the first', CTK,
+         one('                    done = True\n                    break\n',
+             '                    done = True\n'), T_COV),
     Seed('curves-window-offset', 'Sec. 3.1', 'bearing window starts at the bearing instead of '
          'being centred on it', ISO,
          one('idx = (ic[:, None] + (np.arange(K) - K // 2)[None, :]) % n',

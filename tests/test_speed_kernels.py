@@ -57,9 +57,11 @@ def test_compiled_sweep_equals_the_numpy_reference(uniform, constraint):
     curves = ragged_curves(rng, uniform=uniform)
     lanes = random_lanes(rng, curves, 9)
     t_limit = rng.uniform(2000.0, float(curves.times_s[-1]) + 300.0, 9)
-    for record in (False, True):
-        kw = dict(dtheta=0.07, t_limit=t_limit, constraint=constraint, record=record)
-        a = simulate_lanes(curves, lanes, **kw)
+    out = {}
+    for record, rule in ((False, 'batch'), (True, 'batch'), (False, 'interpolated')):
+        kw = dict(dtheta=0.07, t_limit=t_limit, constraint=constraint, record=record,
+                  limit_effort=rule)
+        a = out[record, rule] = simulate_lanes(curves, lanes, **kw)
         b = simulate_lanes_reference(curves, lanes, **kw)
         assert_array_equal(a['steps'], b['steps'])
         assert a['steps'].min() > 5
@@ -70,11 +72,13 @@ def test_compiled_sweep_equals_the_numpy_reference(uniform, constraint):
             for pa, pb in zip(a['path'], b['path']):
                 assert_allclose(pa, pb, rtol=1e-12, atol=1e-9)
     # The lanes are independent: one lane alone gives what it gives in the batch.
+    # (with the interpolated effort at the limit).
     one = simulate_lanes(curves, lanes.take(np.array([4])), dtheta=0.07, t_limit=t_limit[4],
-                         constraint=constraint)
-    assert_allclose(one['e_at_limit'][0], a['e_at_limit'][4], rtol=1e-12)
+                         constraint=constraint, limit_effort='interpolated')
+    assert_allclose(one['e_at_limit'][0], out[False, 'interpolated']['e_at_limit'][4],
+                    rtol=1e-12)
     if constraint:
-        assert any(p[:, 5].any() for p in a['path'])  # eq. 14 did bind somewhere
+        assert any(p[:, 5].any() for p in out[True, 'batch']['path'])  # eq. 14 did bind somewhere
 
 
 def test_effort_at_the_limit_is_interpolated_within_the_last_step():
@@ -84,7 +88,8 @@ def test_effort_at_the_limit_is_interpolated_within_the_last_step():
     lanes.e = np.maximum(lanes.e_end - 30.0, 0.0)
     lanes.C = np.full(6, 0.05)  # too slow to finish by t_limit
     for fn in (simulate_lanes, simulate_lanes_reference):
-        r = fn(curves, lanes, dtheta=0.07, t_limit=3000.0, record=True, constraint=False)
+        r = fn(curves, lanes, dtheta=0.07, t_limit=3000.0, record=True, constraint=False,
+               limit_effort='interpolated')
         crossing = 0
         for m, path in enumerate(r['path']):
             if path[-1, 0] > 3000.0:
@@ -93,6 +98,17 @@ def test_effort_at_the_limit_is_interpolated_within_the_last_step():
                                 rtol=1e-12)
                 assert r['e_at_limit'][m] < path[-1, 4]
         assert crossing >= 3
+        # The planners' rule: the lanes that stop first, while every lane is still stepping,
+        # take the effort at the end of the step that crosses t_limit; the others interpolate.
+        b = fn(curves, lanes, dtheta=0.07, t_limit=3000.0, record=True, constraint=False)
+        first = b['steps'] == b['steps'].min()
+        assert 0 < first.sum() < 6
+        for m, path in enumerate(b['path']):
+            if path[-1, 0] > 3000.0:
+                want = path[-1, 4] if first[m] else np.interp(3000.0, path[:, 0], path[:, 4])
+                assert_allclose(b['e_at_limit'][m], want, rtol=1e-12)
+    with pytest.raises(ValueError, match='limit_effort'):
+        simulate_lanes(curves, lanes, dtheta=0.07, t_limit=3000.0, limit_effort='linear')
 
 
 def test_a_sweep_that_ends_early_rides_its_end_curve():
@@ -184,3 +200,34 @@ def test_am2_replan_does_not_search_again_what_was_cleared():
     # back over what it has just cleared.
     assert again_kept < 0.5 * again_fresh
     assert new_kept > new_fresh
+
+
+# ---------------------------------------------------------------------------------------------
+# numba's cache folder
+
+
+def _numba_cache_dir(tmp_path, env_extra, deny_writes):
+    import os
+    import subprocess
+    import sys
+
+    code = ('import os\n'
+            + ('os.access = lambda *a, **k: False\n' if deny_writes else '')
+            + 'import wisar_coordinator.jit as j, numba\n'
+            + 'print(os.environ.get("NUMBA_CACHE_DIR", "")); print(numba.config.CACHE_DIR)\n')
+    env = {k: v for k, v in os.environ.items() if k != 'NUMBA_CACHE_DIR'}
+    env['WISAR_CACHE_DIR'] = str(tmp_path / 'wisar')
+    env.update(env_extra)
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         check=True).stdout.split('\n')
+    return out[0], out[1]
+
+
+def test_numba_caches_in_the_project_cache_when_the_package_is_read_only(tmp_path):
+    env_var, cfg = _numba_cache_dir(tmp_path, {}, deny_writes=True)
+    assert env_var == cfg == str(tmp_path / 'wisar' / 'numba')
+    # A writable package keeps numba's own choice (beside the source); a folder the user
+    # set is left alone.
+    assert _numba_cache_dir(tmp_path, {}, deny_writes=False) == ('', '')
+    mine = str(tmp_path / 'mine')
+    assert _numba_cache_dir(tmp_path, {'NUMBA_CACHE_DIR': mine}, deny_writes=True) == (mine, mine)

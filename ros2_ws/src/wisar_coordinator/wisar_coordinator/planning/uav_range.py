@@ -270,10 +270,18 @@ def _brentq_step(curves, theta1, p1, x0, y0, t0, v):
     return brentq(f, 0.0, hi, xtol=1e-10, rtol=1e-12)
 
 
+LIMIT_EFFORT_RULES = ('batch', 'interpolated')
+
+
+def _check_limit_effort(rule):
+    if rule not in LIMIT_EFFORT_RULES:
+        raise ValueError(f"limit_effort: must be 'batch' or 'interpolated', got {rule!r}")
+
+
 def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constraint: bool = True,
                    max_normal_fraction: float = 0.95, record: bool = False,
                    checkpoints_e=None, step_solver: str = 'exact', max_steps: int = 200_000,
-                   dp_max: float | None = 1.0):
+                   dp_max: float | None = 1.0, limit_effort: str = 'batch'):
     """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``
     (arguments and result as :func:`simulate_lanes_reference`).
 
@@ -285,7 +293,7 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
             curves, lanes, dtheta=dtheta, t_limit=t_limit, constraint=constraint,
             max_normal_fraction=max_normal_fraction, record=record,
             checkpoints_e=checkpoints_e, step_solver=step_solver, max_steps=max_steps,
-            dp_max=dp_max)
+            dp_max=dp_max, limit_effort=limit_effort)
     from .sweep_kernel import run_lanes
 
     ops = ops_for(curves)
@@ -299,6 +307,13 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
         np.ascontiguousarray(em.w, float), np.ascontiguousarray(em.e_at, float),
         not em.empty, float(dtheta), float(dp_max) if dp_max else 0.0, bool(constraint),
         float(max_normal_fraction), bool(record), int(max_steps))
+    _check_limit_effort(limit_effort)
+    if (limit_effort == 'batch' and L
+            and np.all(np.asarray(lanes.e, float) < np.asarray(lanes.e_end, float) - 1e-12)):
+        # The lanes that crossed t_limit at the batch's first stop: every lane was still
+        # stepping then (see simulate_lanes_reference).
+        first = ~np.isnan(e_limit) & (steps == steps.min())
+        e_limit[first] = e[first]
     e_limit = np.where(np.isnan(e_limit), e, e_limit)
     out = {'t_finish': t_finish, 'steps': steps, 'x': x, 'y': y, 't': t, 'theta': th, 'e': e,
            'e_at_limit': e_limit}
@@ -311,7 +326,7 @@ def simulate_lanes_reference(curves, lanes: LaneSpec, *, dtheta: float, t_limit,
                              constraint: bool = True, max_normal_fraction: float = 0.95,
                              record: bool = False, checkpoints_e=None,
                              step_solver: str = 'exact', max_steps: int = 200_000,
-                             dp_max: float | None = 1.0):
+                             dp_max: float | None = 1.0, limit_effort: str = 'batch'):
     """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``: the
     plain numpy loop, every lane stepped together (the reference of :func:`simulate_lanes`).
 
@@ -322,11 +337,17 @@ def simulate_lanes_reference(curves, lanes: LaneSpec, *, dtheta: float, t_limit,
 
     Returns a dict: ``t_finish`` (L,) time each lane reached ``e_end`` (``inf`` if it reached
     ``t_limit`` first); ``e_at_limit`` (L,) the effort coordinate at ``t_limit`` (``e_end``
-    for lanes that finished before); ``steps`` (L,); with ``record`` also ``path``, a list per lane of
+    for lanes that finished before): interpolated within the step that crosses ``t_limit``,
+    except, with ``limit_effort='batch'`` (the default), in a step that every lane of the
+    batch is still taking, where it is the effort at that step's end (the rule the planners
+    and the comparison figures were made with: docs/planners.md, "Deviations");
+    ``limit_effort='interpolated'`` interpolates in every lane, so a lane gives the same
+    alone as in any batch; ``steps`` (L,); with ``record`` also ``path``, a list per lane of
     arrays ``(n, 8)``: t, x, y, theta (unwrapped), p, constrained, v_perp, v_perp_min; with
     ``checkpoints_e`` (L, K) also ``t_cross`` (L, K), the time each lane's effort coordinate
     first reached each of its checkpoints (linear within the step; ``inf`` if never).
     """
+    _check_limit_effort(limit_effort)
     ops = ops_for(curves)
     em = lanes.emap
     L = lanes.x.size
@@ -449,8 +470,11 @@ def simulate_lanes_reference(curves, lanes: LaneSpec, *, dtheta: float, t_limit,
         t_finish[a[done]] = t1[done]
         over = t1 >= t_limit[sel]  # finished or not, where the lane stood at t_limit
         if over.any():
-            w = (t_limit[sel][over] - ta[over]) / np.maximum(dt[over], 1e-12)
-            e_limit[a[over]] = ea[over] + np.clip(w, 0.0, 1.0) * (e1[over] - ea[over])
+            if full and limit_effort == 'batch':
+                e_limit[a[over]] = e1[over]
+            else:
+                w = (t_limit[sel][over] - ta[over]) / np.maximum(dt[over], 1e-12)
+                e_limit[a[over]] = ea[over] + np.clip(w, 0.0, 1.0) * (e1[over] - ea[over])
         active = a[~done & ~over]
     e_limit = np.where(np.isnan(e_limit), e, e_limit)
     out = {'t_finish': t_finish, 'steps': steps, 'x': x, 'y': y, 't': t, 'theta': th, 'e': e,
