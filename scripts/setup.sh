@@ -41,6 +41,9 @@ for pkg in wisar_msgs_py wisar_coordinator wisar_agents wisar_sim; do
   "${pip[@]}" install --no-build-isolation --no-deps -e "$root/ros2_ws/src/$pkg"
 done
 "$WISAR_VENV/bin/python" -c 'import rclpy, numpy, scipy, yaml, rasterio, pyproj, mcap, mcap_ros2, aiohttp, rosbags, playwright, wisar_msgs_py, wisar_coordinator, wisar_agents, wisar_sim'
+# The compiled planner loops (numba): compile them once now rather than in the first planner
+# or in every node of the first ROS run (a few seconds; see wisar_coordinator/jit.py).
+"$WISAR_VENV/bin/python" -m wisar_coordinator.jit
 
 # The browser tests drive the system's Chromium (Debian's chromium package) through Playwright;
 # Playwright's own browser downloads are never used.

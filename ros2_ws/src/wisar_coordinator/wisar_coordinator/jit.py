@@ -8,6 +8,10 @@ the package folder is read-only (an installed package), and fails when neither c
 written.  This module points numba at ``$WISAR_CACHE_DIR/numba`` (the project's cache,
 ``~/.cache/wisar`` by default) in that case, before numba is imported; a ``NUMBA_CACHE_DIR``
 already set is left alone.
+
+``python -m wisar_coordinator.jit`` compiles (or loads) every kernel once; ``scripts/setup.sh``
+runs it, so that the first planner of a fresh checkout, or the nodes of its first ROS run
+starting together, do not each compile them.
 """
 
 from __future__ import annotations
@@ -33,4 +37,33 @@ if 'NUMBA_CACHE_DIR' not in os.environ and not (_writable(_HERE)
 
 from numba import njit  # noqa: E402  (after the cache folder is settled)
 
-__all__ = ['njit']
+__all__ = ['njit', 'warm']
+
+
+def warm():
+    """Compile (or load from the cache) the kernels, through the functions that call them
+    (so with the argument types the planners and the engine use)."""
+    import math
+
+    import numpy as np
+
+    from .coverage import first_contacts
+    from .curves import IsoCurves
+    from .planning.uav_range import EffortMap, LaneSpec, simulate_lanes
+
+    times, pcts = np.array([0.0, 100.0, 200.0]), np.array([0.0, 50.0, 100.0])
+    bear = 2 * math.pi * np.arange(8) / 8
+    r = (1.0 + pcts / 100.0)[None, :, None] * (10.0 + times)[:, None, None] * np.ones((1, 1, 8))
+    curves = IsoCurves(times, pcts, bear, r, (0.0, 0.0))
+    one = lambda v: np.array([float(v)])  # noqa: E731
+    lanes = LaneSpec(x=one(15.0), y=one(0.0), t=one(5.0), theta=one(0.0), e=one(0.0),
+                     e_end=one(40.0), C=one(1.0), speed=one(20.0), radius=one(2.0),
+                     vt_max=one(0.5), emap=EffortMap([()]))
+    simulate_lanes(curves, lanes, dtheta=0.1, t_limit=150.0, record=True)
+    xy = np.zeros((1, 3, 2))
+    first_contacts(xy, xy, np.array([1.0]))
+    first_contacts(xy, xy, np.array([1.0]), target_visible=np.ones((1, 3), bool))
+
+
+if __name__ == '__main__':
+    warm()
