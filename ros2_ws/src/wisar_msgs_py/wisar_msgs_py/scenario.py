@@ -34,7 +34,7 @@ import yaml
 
 from wisar_msgs_py.geo import GeoOrigin
 
-METHODS = ('proposed', 'am1', 'am2')
+METHODS = ('proposed', 'am1', 'am2', 'proposed_plus')
 TERRAIN_KINDS = ('flat', 'generated', 'file', 'geotiff')
 #: Default flight altitude of the UAVs above their take-off point (m).
 UAV_ALTITUDE_M = 60.0
