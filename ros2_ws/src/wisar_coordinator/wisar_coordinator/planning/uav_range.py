@@ -198,14 +198,19 @@ def skip_bands(curves, skip_pct, halfwidth_m, t_mid, p_lo, p_hi):
     ``(p_lo, p_hi)``; bands reaching ``p_lo`` or ``p_hi`` are dropped (there is nothing to
     skip to)."""
     bands = []
+    # The half-widths in percent depend on the curve and the time only: computed once.
+    memo = ops_for(curves).__dict__.setdefault('band_halfwidths', {})
     for pg in sorted(float(p) for p in skip_pct):
         if not p_lo < pg < p_hi:
             continue
-        dp = 0.5
-        pa, pb = max(pg - dp, 0.0), min(pg + dp, 100.0)
-        drdp = (float(curves.mean_radius(t_mid, pb)) - float(curves.mean_radius(t_mid, pa))) \
-            / (pb - pa)
-        w = halfwidth_m / drdp if drdp > 1e-9 else 0.0
+        key = (pg, float(halfwidth_m), float(t_mid))
+        if key not in memo:
+            dp = 0.5
+            pa, pb = max(pg - dp, 0.0), min(pg + dp, 100.0)
+            drdp = (float(curves.mean_radius(t_mid, pb))
+                    - float(curves.mean_radius(t_mid, pa))) / (pb - pa)
+            memo[key] = halfwidth_m / drdp if drdp > 1e-9 else 0.0
+        w = memo[key]
         lo, hi = pg - w, pg + w
         if hi - lo <= 1e-9 or lo <= p_lo or hi >= p_hi:
             continue
@@ -265,11 +270,65 @@ def _brentq_step(curves, theta1, p1, x0, y0, t0, v):
     return brentq(f, 0.0, hi, xtol=1e-10, rtol=1e-12)
 
 
+LIMIT_EFFORT_RULES = ('batch', 'interpolated')
+
+
+def _check_limit_effort(rule):
+    if rule not in LIMIT_EFFORT_RULES:
+        raise ValueError(f"limit_effort: must be 'batch' or 'interpolated', got {rule!r}")
+
+
 def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constraint: bool = True,
                    max_normal_fraction: float = 0.95, record: bool = False,
                    checkpoints_e=None, step_solver: str = 'exact', max_steps: int = 200_000,
-                   dp_max: float | None = 1.0):
-    """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``.
+                   dp_max: float | None = 1.0, limit_effort: str = 'batch'):
+    """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``
+    (arguments and result as :func:`simulate_lanes_reference`).
+
+    The step loop runs compiled (:func:`.sweep_kernel.run_lanes`, the same arithmetic as the
+    reference, lane by lane); the reference runs instead for ``step_solver='brentq'`` and
+    for ``checkpoints_e``."""
+    if step_solver != 'exact' or checkpoints_e is not None:
+        return simulate_lanes_reference(
+            curves, lanes, dtheta=dtheta, t_limit=t_limit, constraint=constraint,
+            max_normal_fraction=max_normal_fraction, record=record,
+            checkpoints_e=checkpoints_e, step_solver=step_solver, max_steps=max_steps,
+            dp_max=dp_max, limit_effort=limit_effort)
+    from .sweep_kernel import run_lanes
+
+    ops = ops_for(curves)
+    em = lanes.emap
+    L = lanes.x.size
+    f64 = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (L,)))  # noqa: E731
+    (t_finish, steps, x, y, t, th, e, e_limit, rows, counts) = run_lanes(
+        *ops.kernel_tables(), f64(lanes.x), f64(lanes.y), f64(lanes.t), f64(lanes.theta),
+        f64(lanes.e), f64(lanes.e_end), f64(lanes.C), f64(lanes.speed), f64(lanes.radius),
+        f64(lanes.vt_max), f64(t_limit), np.ascontiguousarray(em.lo, float),
+        np.ascontiguousarray(em.w, float), np.ascontiguousarray(em.e_at, float),
+        not em.empty, float(dtheta), float(dp_max) if dp_max else 0.0, bool(constraint),
+        float(max_normal_fraction), bool(record), int(max_steps))
+    _check_limit_effort(limit_effort)
+    if (limit_effort == 'batch' and L
+            and np.all(np.asarray(lanes.e, float) < np.asarray(lanes.e_end, float) - 1e-12)):
+        # The lanes that crossed t_limit at the batch's first stop: every lane was still
+        # stepping then (see simulate_lanes_reference).
+        first = ~np.isnan(e_limit) & (steps == steps.min())
+        e_limit[first] = e[first]
+    e_limit = np.where(np.isnan(e_limit), e, e_limit)
+    out = {'t_finish': t_finish, 'steps': steps, 'x': x, 'y': y, 't': t, 'theta': th, 'e': e,
+           'e_at_limit': e_limit}
+    if record:
+        out['path'] = np.split(rows, np.cumsum(counts)[:-1])
+    return out
+
+
+def simulate_lanes_reference(curves, lanes: LaneSpec, *, dtheta: float, t_limit,
+                             constraint: bool = True, max_normal_fraction: float = 0.95,
+                             record: bool = False, checkpoints_e=None,
+                             step_solver: str = 'exact', max_steps: int = 200_000,
+                             dp_max: float | None = 1.0, limit_effort: str = 'batch'):
+    """Step every lane from its sweep start until it reaches ``e_end`` or ``t_limit``: the
+    plain numpy loop, every lane stepped together (the reference of :func:`simulate_lanes`).
 
     Each step advances the bearing by ``dtheta`` (less when ``C * dtheta`` would exceed
     ``dp_max`` percent) and the effort coordinate by ``C`` times that (the last step is
@@ -278,11 +337,17 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
 
     Returns a dict: ``t_finish`` (L,) time each lane reached ``e_end`` (``inf`` if it reached
     ``t_limit`` first); ``e_at_limit`` (L,) the effort coordinate at ``t_limit`` (``e_end``
-    for lanes that finished before); ``steps`` (L,); with ``record`` also ``path``, a list per lane of
+    for lanes that finished before): interpolated within the step that crosses ``t_limit``,
+    except, with ``limit_effort='batch'`` (the default), in a step that every lane of the
+    batch is still taking, where it is the effort at that step's end (the rule the planners
+    and the comparison figures were made with: docs/planners.md, "Deviations");
+    ``limit_effort='interpolated'`` interpolates in every lane, so a lane gives the same
+    alone as in any batch; ``steps`` (L,); with ``record`` also ``path``, a list per lane of
     arrays ``(n, 8)``: t, x, y, theta (unwrapped), p, constrained, v_perp, v_perp_min; with
     ``checkpoints_e`` (L, K) also ``t_cross`` (L, K), the time each lane's effort coordinate
     first reached each of its checkpoints (linear within the step; ``inf`` if never).
     """
+    _check_limit_effort(limit_effort)
     ops = ops_for(curves)
     em = lanes.emap
     L = lanes.x.size
@@ -314,10 +379,15 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
         a = active
         full = a.size == L
         sel = slice(None) if full else a
-        xa, ya, ta, tha, ea = x[sel], y[sel], t[sel], th[sel], e[sel]
+        # Copies: the state arrays are overwritten below while ta and ea are still needed.
+        xa, ya, ta, tha, ea = (x[sel].copy(), y[sel].copy(), t[sel].copy(), th[sel].copy(),
+                               e[sel].copy())
         Ca, va, eend = C[sel], v[sel], e_end[sel]
         # The angular step, shortened so that no step advances more than dp_max percent.
-        dth0 = np.minimum(dtheta, dp_max / np.where(Ca > 0, Ca, np.inf)) if dp_max else dtheta
+        # (C = 0, a ride along one curve, has no cap.)
+        with np.errstate(divide='ignore'):
+            dth0 = (np.minimum(dtheta, np.where(Ca > 0, dp_max / Ca, np.inf)) if dp_max
+                    else dtheta)
         e1 = ea + Ca * dth0
         last = e1 >= eend
         dth = np.where(last, (eend - ea) / np.where(Ca > 0, Ca, 1.0), dth0)
@@ -400,8 +470,11 @@ def simulate_lanes(curves, lanes: LaneSpec, *, dtheta: float, t_limit, constrain
         t_finish[a[done]] = t1[done]
         over = t1 >= t_limit[sel]  # finished or not, where the lane stood at t_limit
         if over.any():
-            w = (t_limit[sel][over] - ta[over]) / np.maximum(dt[over], 1e-12)
-            e_limit[a[over]] = ea[over] + np.clip(w, 0.0, 1.0) * (e1[over] - ea[over])
+            if full and limit_effort == 'batch':
+                e_limit[a[over]] = e1[over]
+            else:
+                w = (t_limit[sel][over] - ta[over]) / np.maximum(dt[over], 1e-12)
+                e_limit[a[over]] = ea[over] + np.clip(w, 0.0, 1.0) * (e1[over] - ea[over])
         active = a[~done & ~over]
     e_limit = np.where(np.isnan(e_limit), e, e_limit)
     out = {'t_finish': t_finish, 'steps': steps, 'x': x, 'y': y, 't': t, 'theta': th, 'e': e,

@@ -1,0 +1,233 @@
+"""The planners' optimised kernels against plain reference versions of themselves, on random
+inputs (seeded), and the behaviours the speed work relies on."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from planning_fixtures import analytic_curves
+from wisar_coordinator.curves import IsoCurves
+from wisar_coordinator.planning.uav_range import (EffortMap, LaneSpec, UavRangeOptions,
+                                                  plan_uav_range, simulate_lanes,
+                                                  simulate_lanes_reference)
+
+
+def ragged_curves(rng, *, uniform=True, nt=40, npc=21, nb=72, lkp=(120.0, -80.0)):
+    """A random curve table, monotone in time and percentile, ragged across bearing, like
+    the Monte Carlo's; non-uniform time and percentile grids when ``uniform`` is False."""
+    if uniform:
+        times = 600.0 + 60.0 * np.arange(nt)
+        pcts = np.linspace(0.0, 100.0, npc)
+    else:
+        times = 600.0 + np.cumsum(rng.uniform(20.0, 100.0, nt))
+        pcts = np.concatenate([[0.0], np.sort(rng.uniform(1.0, 99.0, npc - 2)), [100.0]])
+    bear = 2 * np.pi * np.arange(nb) / nb
+    rate = 0.1 + 1.2 * pcts / 100.0
+    noise = rng.uniform(0.8, 1.25, (1, npc, nb))
+    r = rate[None, :, None] * times[:, None, None] * noise
+    r = np.maximum.accumulate(np.maximum.accumulate(r, axis=1), axis=0)
+    return IsoCurves(times, pcts, bear, r, lkp)
+
+
+def random_lanes(rng, curves, L):
+    t0 = float(curves.times_s[0])
+    th = rng.uniform(-3.0, 9.0, L)
+    t = rng.uniform(t0 + 100.0, t0 + 1200.0, L)
+    p0 = rng.uniform(0.0, 60.0, L)
+    r = curves.radius(th, t, p0)
+    # Some lanes skip UGV curves (bands), some do not, some start off their curve.
+    bands = [((25.0, 27.0), (55.0, 58.5)) if i % 3 == 1 else ((40.0, 41.0),) if i % 3 == 2
+             else () for i in range(L)]
+    em = EffortMap(bands)
+    e0 = em.e_of(p0)
+    e_end = em.e_of(np.minimum(p0 + rng.uniform(3.0, 40.0, L), 100.0))
+    off = rng.uniform(0.9, 1.1, L)
+    return LaneSpec(x=curves.lkp[0] + off * r * np.cos(th), y=curves.lkp[1] + off * r * np.sin(th),
+                    t=t, theta=th, e=e0, e_end=e_end, C=rng.uniform(0.05, 3.0, L),
+                    speed=rng.uniform(30.0, 100.0, L), radius=rng.uniform(10.0, 40.0, L),
+                    vt_max=rng.uniform(0.5, 2.0, L), emap=em)
+
+
+@pytest.mark.parametrize('uniform', [True, False])
+@pytest.mark.parametrize('constraint', [True, False])
+def test_compiled_sweep_equals_the_numpy_reference(uniform, constraint):
+    rng = np.random.default_rng(20 + 2 * uniform + constraint)
+    curves = ragged_curves(rng, uniform=uniform)
+    lanes = random_lanes(rng, curves, 9)
+    t_limit = rng.uniform(2000.0, float(curves.times_s[-1]) + 300.0, 9)
+    out = {}
+    for record, rule in ((False, 'batch'), (True, 'batch'), (False, 'interpolated')):
+        kw = dict(dtheta=0.07, t_limit=t_limit, constraint=constraint, record=record,
+                  limit_effort=rule)
+        a = out[record, rule] = simulate_lanes(curves, lanes, **kw)
+        b = simulate_lanes_reference(curves, lanes, **kw)
+        assert_array_equal(a['steps'], b['steps'])
+        assert a['steps'].min() > 5
+        for key in ('t_finish', 'x', 'y', 't', 'theta', 'e', 'e_at_limit'):
+            assert_allclose(a[key], b[key], rtol=1e-12, atol=1e-9, err_msg=key)
+        if record:
+            assert len(a['path']) == len(b['path']) == 9
+            for pa, pb in zip(a['path'], b['path']):
+                assert_allclose(pa, pb, rtol=1e-12, atol=1e-9)
+    # The lanes are independent: one lane alone gives what it gives in the batch.
+    # (with the interpolated effort at the limit).
+    one = simulate_lanes(curves, lanes.take(np.array([4])), dtheta=0.07, t_limit=t_limit[4],
+                         constraint=constraint, limit_effort='interpolated')
+    assert_allclose(one['e_at_limit'][0], out[False, 'interpolated']['e_at_limit'][4],
+                    rtol=1e-12)
+    if constraint:
+        assert any(p[:, 5].any() for p in out[True, 'batch']['path'])  # eq. 14 did bind somewhere
+
+
+def test_effort_at_the_limit_is_interpolated_within_the_last_step():
+    curves = analytic_curves()
+    lanes = random_lanes(np.random.default_rng(5), curves, 6)
+    lanes.emap = EffortMap([()] * 6)  # no bands: the effort coordinate is the percentile
+    lanes.e = np.maximum(lanes.e_end - 30.0, 0.0)
+    lanes.C = np.full(6, 0.05)  # too slow to finish by t_limit
+    for fn in (simulate_lanes, simulate_lanes_reference):
+        r = fn(curves, lanes, dtheta=0.07, t_limit=3000.0, record=True, constraint=False,
+               limit_effort='interpolated')
+        crossing = 0
+        for m, path in enumerate(r['path']):
+            if path[-1, 0] > 3000.0:
+                crossing += 1
+                assert_allclose(r['e_at_limit'][m], np.interp(3000.0, path[:, 0], path[:, 4]),
+                                rtol=1e-12)
+                assert r['e_at_limit'][m] < path[-1, 4]
+        assert crossing >= 3
+        # The planners' rule: the lanes that stop first, while every lane is still stepping,
+        # take the effort at the end of the step that crosses t_limit; the others interpolate.
+        b = fn(curves, lanes, dtheta=0.07, t_limit=3000.0, record=True, constraint=False)
+        first = b['steps'] == b['steps'].min()
+        assert 0 < first.sum() < 6
+        for m, path in enumerate(b['path']):
+            if path[-1, 0] > 3000.0:
+                want = path[-1, 4] if first[m] else np.interp(3000.0, path[:, 0], path[:, 4])
+                assert_allclose(b['e_at_limit'][m], want, rtol=1e-12)
+    with pytest.raises(ValueError, match='limit_effort'):
+        simulate_lanes(curves, lanes, dtheta=0.07, t_limit=3000.0, limit_effort='linear')
+
+
+def test_a_sweep_that_ends_early_rides_its_end_curve():
+    # Small young curves: eq. 14 pushes the sweep out so fast that it is done at once
+    # whatever C, and the UAV then rides its end curve at full speed until t_end.
+    curves = analytic_curves(t0_s=0.0)
+    o = UavRangeOptions(speed_mps=60.0, radius_m=30.0, t_end_s=2400.0, p_start_pct=0.0,
+                        p_end_pct=30.0, target_speed_max_mps=1.2)
+    r = plan_uav_range(curves, (0.0, 0.0), 600.0, o)
+    assert r.success and 'rides the 30% curve' in r.message
+    tr = r.trajectory
+    ride = tr.t > r.t_finish_s + 1.0
+    assert ride.sum() > 50
+    xy = tr.xy[ride]
+    # On its curve, going round, at its speed.
+    rad = np.hypot(xy[:, 0], xy[:, 1])
+    assert_allclose(rad, curves.radius(np.arctan2(xy[:, 1], xy[:, 0]), tr.t[ride], 30.0),
+                    rtol=0.01)
+    turn = np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))
+    assert turn[-1] - turn[0] > 2 * math.pi
+    seg = np.hypot(*np.diff(xy, axis=0).T) / np.diff(tr.t[ride])
+    assert_allclose(np.median(seg), 60.0, rtol=0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# AM-2 keeps its belief across a re-plan
+
+
+def _am2_replan_case():
+    from engine_fixtures import context, small_scenario
+    from wisar_coordinator.planning import plan_team
+
+    ctx = context(small_scenario(uavs=2, ugvs=2, method='am2', start_s=3600, end_s=5400))
+    plan = ctx.team_plan('am2')
+    t1 = 4200.0
+    keep = ['uav_2', 'ugv_1', 'ugv_2']  # uav_1 is lost
+    pos = {n: tuple(plan.trajectories[n].position_at(t1)) for n in keep}
+    kw = dict(method='am2', t_start_s=t1, positions=pos, vehicles=keep,
+              rng=ctx.plan_rng('am2'))
+    kept = plan_team(ctx.scenario, ctx.curves, ctx.terrain, previous=plan, **kw)
+    fresh = plan_team(ctx.scenario, ctx.curves, ctx.terrain, **kw)
+    return ctx, plan, t1, kept, fresh
+
+
+def test_am2_replan_carries_the_belief_on():
+    ctx, plan, t1, kept, fresh = _am2_replan_case()
+    b0 = plan.state
+    assert kept.info['belief_kept'] and not fresh.info['belief_kept']
+    w = b0.weights_at(t1)
+    assert 0.0 < w.mean() < 0.98  # some mass was cleared by t1
+    assert_allclose(kept.info['belief_mass_start'], w.mean())
+    assert fresh.info['belief_mass_start'] == 1.0
+    b1 = kept.state
+    # The same particles, at the same places on the same grid from t1 on, and what was
+    # swept before t1 is still swept (at the same times).
+    assert b1.times_s[0] == t1 and np.all(np.isin(b1.times_s[1:], b0.times_s))
+    j = np.searchsorted(b0.times_s, b1.times_s[1:])
+    assert_array_equal(b1.paths[:, 1:], b0.paths[:, j])
+    early = b0.swept_s <= t1
+    assert_array_equal(b1.swept_s[early], b0.swept_s[early])
+    assert np.all(b1.swept_s[~early] > t1)
+
+
+def test_am2_replan_does_not_search_again_what_was_cleared():
+    from wisar_coordinator.coverage import first_contacts, sample_trajectories
+
+    ctx, plan, t1, kept, fresh = _am2_replan_case()
+    b = plan.state
+    cleared = b.swept_s <= t1
+    cols = (b.times_s >= t1) & (b.times_s <= t1 + 600.0)
+    times = b.times_s[cols]
+    spec = {v.name: v for v in ctx.vehicles}
+
+    def swept_share(p):
+        """Share of the cleared particles and of the others that plan ``p`` sweeps in the
+        600 s after the re-plan (on the previous belief's particles)."""
+        names = list(p.trajectories)
+        vxy = sample_trajectories([p.trajectories[n] for n in names], times)
+        k, _ = first_contacts(vxy, b.paths[:, cols], np.array([spec[n].radius_m for n in names]),
+                              target_visible=b.visible[:, cols],
+                              visibility_applies=np.array([spec[n].kind == 'uav'
+                                                           for n in names]))
+        hit = (k >= 0).any(axis=1)
+        return hit[cleared].mean(), hit[~cleared].mean()
+
+    again_kept, new_kept = swept_share(kept)
+    again_fresh, new_fresh = swept_share(fresh)
+    # With the belief kept the team goes for the mass still there; a fresh belief sends it
+    # back over what it has just cleared.
+    assert again_kept < 0.5 * again_fresh
+    assert new_kept > new_fresh
+
+
+# ---------------------------------------------------------------------------------------------
+# numba's cache folder
+
+
+def _numba_cache_dir(tmp_path, env_extra, deny_writes):
+    import os
+    import subprocess
+    import sys
+
+    code = ('import os\n'
+            + ('os.access = lambda *a, **k: False\n' if deny_writes else '')
+            + 'import wisar_coordinator.jit as j, numba\n'
+            + 'print(os.environ.get("NUMBA_CACHE_DIR", "")); print(numba.config.CACHE_DIR)\n')
+    env = {k: v for k, v in os.environ.items() if k != 'NUMBA_CACHE_DIR'}
+    env['WISAR_CACHE_DIR'] = str(tmp_path / 'wisar')
+    env.update(env_extra)
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         check=True).stdout.split('\n')
+    return out[0], out[1]
+
+
+def test_numba_caches_in_the_project_cache_when_the_package_is_read_only(tmp_path):
+    env_var, cfg = _numba_cache_dir(tmp_path, {}, deny_writes=True)
+    assert env_var == cfg == str(tmp_path / 'wisar' / 'numba')
+    # A writable package keeps numba's own choice (beside the source); a folder the user
+    # set is left alone.
+    assert _numba_cache_dir(tmp_path, {}, deny_writes=False) == ('', '')
+    mine = str(tmp_path / 'mine')
+    assert _numba_cache_dir(tmp_path, {'NUMBA_CACHE_DIR': mine}, deny_writes=True) == (mine, mine)
