@@ -54,12 +54,21 @@ def warm():
     times, pcts = np.array([0.0, 100.0, 200.0]), np.array([0.0, 50.0, 100.0])
     bear = 2 * math.pi * np.arange(8) / 8
     r = (1.0 + pcts / 100.0)[None, :, None] * (10.0 + times)[:, None, None] * np.ones((1, 1, 8))
-    curves = IsoCurves(times, pcts, bear, r, (0.0, 0.0))
     one = lambda v: np.array([float(v)])  # noqa: E731
-    lanes = LaneSpec(x=one(15.0), y=one(0.0), t=one(5.0), theta=one(0.0), e=one(0.0),
-                     e_end=one(40.0), C=one(1.0), speed=one(20.0), radius=one(2.0),
-                     vt_max=one(0.5), emap=EffortMap([()]))
-    simulate_lanes(curves, lanes, dtheta=0.1, t_limit=150.0, record=True)
+
+    def read_only(a):
+        a = np.array(a)
+        a.flags.writeable = False
+        return a
+
+    # writable curves (built in the process) and read-only ones (memory-mapped from a run's
+    # context cache, as the ROS nodes load them): numba compiles each kind of array apart
+    for wrap in (np.asarray, read_only):
+        curves = IsoCurves(wrap(times), wrap(pcts), wrap(bear), wrap(r), (0.0, 0.0))
+        lanes = LaneSpec(x=one(15.0), y=one(0.0), t=one(5.0), theta=one(0.0), e=one(0.0),
+                         e_end=one(40.0), C=one(1.0), speed=one(20.0), radius=one(2.0),
+                         vt_max=one(0.5), emap=EffortMap([()]))
+        simulate_lanes(curves, lanes, dtheta=0.1, t_limit=150.0, record=True)
     xy = np.zeros((1, 3, 2))
     first_contacts(xy, xy, np.array([1.0]))
     first_contacts(xy, xy, np.array([1.0]), target_visible=np.ones((1, 3), bool))

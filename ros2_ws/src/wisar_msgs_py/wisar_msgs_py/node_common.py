@@ -103,9 +103,19 @@ class TeamNode(Node):
             self._constructing = False
             self._busy -= 1
             gap = 0.0
-        if gap > 3.0 * self.settings.heartbeat_period_s:
+        if gap > self.stall_s:
             self.on_stall(gap)
         self.on_tick()
+
+    @property
+    def stall_s(self) -> float:
+        """A gap between two executor turns longer than this is a stall (:meth:`on_stall`):
+        three heartbeat periods, but at most half the heartbeat timeout (and never under 1.5
+        periods: a tick's own gap is one), so that no silence a watchdog would judge can hide
+        in a gap that does not count as one."""
+        s = self.settings
+        p = s.heartbeat_period_s
+        return max(1.5 * p, min(3.0 * p, 0.5 * s.heartbeat_timeout_s))
 
     def on_stall(self, gap_s: float):
         """The executor did not run for ``gap_s`` (a long callback, or the process was
@@ -145,7 +155,7 @@ class TeamNode(Node):
         finally:
             self._busy -= 1
             took = time.monotonic() - t0
-            if took > 3.0 * self.settings.heartbeat_period_s:
+            if took > self.stall_s:
                 self.on_stall(took)
 
     def destroy_node(self):
