@@ -22,7 +22,6 @@ with static files and graceful shutdown built in.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import sys
@@ -30,6 +29,8 @@ import threading
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
+
+from wisar_sim.team import UsageError, _Parser  # argparse with one-line errors
 
 PROG = 'wisar_watch'
 STATIC = Path(__file__).resolve().parent / 'static'
@@ -39,15 +40,6 @@ PUSH_PERIOD_S = 0.2
 BATCH = 5000
 CSP = ("default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; "
        "connect-src 'self'; frame-ancestors 'none'")
-
-
-class UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(message)
 
 
 def parse_args(argv):
