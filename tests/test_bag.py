@@ -188,6 +188,72 @@ def test_recorder_logs_messages_at_the_simulated_time_they_arrived(ros_context, 
     del rclpy
 
 
+def test_latched_wait_says_when_a_matched_topic_is_overdue():
+    from wisar_msgs_py.node_common import LatchedWait
+    w = LatchedWait(['/a', '/b'], patience_s=6.0)
+    assert not w.overdue('/a', matched=False, now=0.0)  # no publisher yet: not waiting
+    assert not w.overdue('/a', matched=True, now=1.0)  # matched at 1 s
+    assert not w.overdue('/a', matched=True, now=6.9)
+    assert w.overdue('/a', matched=True, now=7.0) and w.tries['/a'] == 1
+    assert not w.overdue('/a', matched=True, now=12.9)  # the new reader waits in turn
+    assert not w.overdue('/a', matched=False, now=13.0)  # unmatched: the wait starts again
+    assert not w.overdue('/a', matched=True, now=14.0)
+    assert not w.overdue('/a', matched=True, now=19.9) and w.overdue('/a', True, now=20.0)
+    assert w.received('/b') and '/b' not in w and not w.received('/b')
+    assert not w.overdue('/b', matched=True, now=0.0) and not w.overdue('/b', True, now=99.0)
+    assert w.tries == {'/a': 2, '/b': 0} and '/a' in w and w
+    assert w.received('/a') and not w
+
+
+@pytest.mark.ros
+def test_recorder_subscribes_again_to_a_latched_message_that_does_not_come(
+        ros_context, ros_executor, ros_node, tmp_path):
+    """A terrain grid whose latched message has not come a patience after its publisher
+    matched gets a new subscription (which then receives it); one that never comes is given
+    up after ONCE_TRIES new subscriptions; one that came needs none."""
+    from nav_msgs.msg import OccupancyGrid
+    from rclpy.parameter import Parameter
+    from rosbags.rosbag2 import Reader
+    from sensor_msgs.msg import Image
+    from wisar_sim import recorder_node as R
+
+    import rosproc
+    rec = R.RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('bag_dir', value=str(tmp_path / 'bag'))])
+    rec.once.patience_s = 0.5
+    ros_executor.add_node(rec)
+    world = ros_node('fake_world', start_parameter_services=False)
+    pubs = {t: world.create_publisher(OccupancyGrid, t, T.QOS_LATCHED.profile())
+            for t in (T.OBSTACLES, T.TREE_COVER, T.ELEVATION)}
+    pubs[T.ELEVATION_M] = world.create_publisher(Image, T.ELEVATION_M, T.QOS_LATCHED.profile())
+    pubs[T.OBSTACLES].publish(OccupancyGrid())  # before the recorder matched: its history
+    pubs[T.ELEVATION_M].publish(Image())
+    first = dict((s.name, sub) for s, sub in rec.subs)
+    assert set(rec.once.since) == {T.OBSTACLES, T.TREE_COVER, T.ELEVATION, T.ELEVATION_M}
+
+    def step():
+        rec.poll()
+        return rec._latched_in()
+
+    rosproc.spin_until(ros_executor, lambda: (step(), rec.once.tries[T.TREE_COVER])[1], 30,
+                       'a new subscription to the tree cover')
+    sub = dict((s.name, sub) for s, sub in rec.subs)[T.TREE_COVER]
+    assert sub is not first[T.TREE_COVER]
+    rosproc.spin_until(ros_executor, lambda: sub.get_publisher_count() >= 1, 20, 'matched')
+    pubs[T.TREE_COVER].publish(OccupancyGrid())
+    rosproc.spin_until(ros_executor, lambda: step() or None, 60, 'the wait to end')
+    # the obstacles and elevation_m came at once, the tree cover on its second
+    # subscription, the elevation never (given up)
+    assert rec.once.tries == {T.OBSTACLES: 0, T.TREE_COVER: 1, T.ELEVATION: R.ONCE_TRIES,
+                              T.ELEVATION_M: 0}
+    assert set(rec.once.since) == {T.ELEVATION}
+    ros_executor.remove_node(rec)
+    rec.destroy_node()
+    with Reader(tmp_path / 'bag') as r:
+        counts = {c.topic: c.msgcount for c in r.connections if c.msgcount}
+    assert counts == {T.OBSTACLES: 1, T.TREE_COVER: 1, T.ELEVATION_M: 1}
+
+
 # ------------------------------------------------------------------------------- map records
 def test_map_records_from_messages():
     from nav_msgs.msg import Odometry  # noqa: F401

@@ -322,6 +322,60 @@ def take_messages(sub) -> list:
             out.append(r)
 
 
+#: Wall seconds a latched topic's subscription may have matched its publisher without the
+#: message arriving before it is made again.  Fast DDS does not always hand its history to a
+#: late-joining reliable, transient-local reader (eProsima/Fast-DDS#3822, a few per cent of
+#: matches); a new reader is a new match, and gets the latched sample again.
+LATCHED_PATIENCE_S = 6.0
+
+
+class LatchedWait:
+    """The latched topics whose message is due now (published once, before the subscriber
+    came): when each subscription matched its publisher, and which have waited
+    :data:`LATCHED_PATIENCE_S` since without their message (:meth:`overdue`: subscribe again).
+    ``tries[topic]``: how many times a topic has been found overdue."""
+
+    def __init__(self, topics=(), patience_s: float = LATCHED_PATIENCE_S):
+        self.patience_s = float(patience_s)
+        self.since: dict[str, float | None] = {}  # topic -> matched since (steady s)
+        self.tries: dict[str, int] = {}
+        for t in topics:
+            self.expect(t)
+
+    def expect(self, topic: str) -> None:
+        self.since[topic] = None
+        self.tries.setdefault(topic, 0)
+
+    def received(self, topic: str) -> bool:
+        """Note that ``topic``'s message came; whether it was awaited."""
+        return self.since.pop(topic, 0) != 0
+
+    def overdue(self, topic: str, matched: bool, now: float | None = None) -> bool:
+        """Whether ``topic`` (awaited) has had its publisher ``matched`` for the patience
+        without its message; if so, its wait starts again (after a new subscription)."""
+        if topic not in self.since:
+            return False
+        if not matched:
+            self.since[topic] = None
+            return False
+        now = time.monotonic() if now is None else now
+        since = self.since[topic]
+        if since is None:
+            self.since[topic] = now
+            return False
+        if now - since < self.patience_s:
+            return False
+        self.since[topic] = now
+        self.tries[topic] += 1
+        return True
+
+    def __contains__(self, topic: str) -> bool:
+        return topic in self.since
+
+    def __bool__(self) -> bool:
+        return bool(self.since)
+
+
 class CountingPublisher:
     """An rclpy Publisher that counts what goes through :meth:`publish` (everything else is
     the publisher's own)."""

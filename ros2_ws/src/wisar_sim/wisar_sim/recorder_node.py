@@ -17,7 +17,10 @@ Nothing is dropped in lockstep: the recorder reports ``ready`` in its heartbeat 
 heartbeat``) only once each of its subscriptions has matched all the topic's publishers, and
 the team's nodes (parameter ``recorder``) are ready only once their publishers have matched
 the recorder's subscriptions; the world and the coordinator wait for it before the search
-starts.  Its subscriptions are not run by the executor: a steady timer takes whatever has
+starts.  It is ready only once the terrain the world latched at its start (:data:`ONCE`) is
+in as well: Fast DDS does not always hand a latched history to a late-joining reader, so a
+subscription whose message has not come a while after it matched is made again
+(:class:`~wisar_msgs_py.node_common.LatchedWait`), up to :data:`ONCE_TRIES` times.  Its subscriptions are not run by the executor: a steady timer takes whatever has
 arrived every :data:`POLL_PERIOD_S` (one executor turn per poll instead of one per message).
 On SIGINT or SIGTERM it takes what is left, finishes the MCAP file and writes the metadata,
 so an interrupted run leaves a readable bag.
@@ -35,13 +38,21 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from wisar_msgs_py import topics as T
 from wisar_msgs_py.conversions import stamp_ns
-from wisar_msgs_py.node_common import PolledGroup, TeamNode, run_node, take_messages
+from wisar_msgs_py.node_common import (LatchedWait, PolledGroup, TeamNode, run_node,
+                                       take_messages)
 from wisar_msgs_py.ros2cli import load_message_class
 from wisar_msgs_py.scenario import scenario_text
 from wisar_sim.bag import BagWriter, qos_dict
 
 #: Wall seconds between two takes of everything that has arrived.
 POLL_PERIOD_S = 0.1
+#: The latched topics the world publishes once, before the search: the recorder is ready
+#: only once their message is in (the bag of a run has its terrain).
+ONCE = (T.OBSTACLES, T.TREE_COVER, T.ELEVATION, T.ELEVATION_M, T.ORIGIN)
+#: How many times a subscription to one of them is made again (every
+#: :data:`~wisar_msgs_py.node_common.LATCHED_PATIENCE_S`) before the recorder gives up
+#: waiting for it and records without it (a warning says so).
+ONCE_TRIES = 3
 #: A message is written once the wall clock is this far past its reception time (ns), so
 #: that every /clock received before it has been taken.
 SETTLE_NS = 50_000_000
@@ -83,14 +94,9 @@ class RecorderNode(TeamNode):
             'wisar.scenario': s.scenario, 'wisar.scenario_name': sc.name,
             'wisar.mission_seed': str(s.mission_seed(sc)), 'wisar.scenario_yaml': text,
             'wisar.scenario_dir': str(base or '')})
-        group = PolledGroup()
-        self.subs = []
-        for spec in self.specs:
-            sub = self.create_subscription(
-                load_message_class(spec.type), spec.name, _ignore, subscription_qos(spec.qos),
-                raw=True, callback_group=group,
-                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-            self.subs.append((spec, sub))
+        self._group = PolledGroup()
+        self.subs = [(spec, self._subscribe(spec)) for spec in self.specs]
+        self.once = LatchedWait(sp.name for sp in self.specs if sp.name in ONCE)
         self._clock_index = next(i for i, (sp, _) in enumerate(self.subs) if sp.name == T.CLOCK)
         self._topics = [None] * len(self.subs)  # bag topics, registered once matched
         self._pending: list = []  # (received_ns, sub index, cdr, sequence)
@@ -100,12 +106,39 @@ class RecorderNode(TeamNode):
         self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
         self.get_logger().info(f'recorder: {len(self.subs)} topics into {self.bag.directory}')
 
+    def _subscribe(self, spec: T.TopicSpec):
+        return self.create_subscription(
+            load_message_class(spec.type), spec.name, _ignore, subscription_qos(spec.qos),
+            raw=True, callback_group=self._group,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+
     # ------------------------------------------------------------------ start-up
     def _matched(self) -> bool:
         return all(sub.get_publisher_count() >= spec.publishers for spec, sub in self.subs)
 
+    def _latched_in(self) -> bool:
+        """Whether the world's latched messages (:data:`ONCE`) are in, or given up; a
+        subscription whose message is overdue is made again (a new reader gets it)."""
+        once = self.once
+        for i, (spec, sub) in enumerate(self.subs):
+            if spec.name not in once or once.tries[spec.name] >= ONCE_TRIES:
+                continue
+            if once.overdue(spec.name, sub.get_publisher_count() >= spec.publishers):
+                self.take_all()  # nothing that has arrived is lost with the old reader
+                if spec.name not in once:
+                    continue
+                self.destroy_subscription(sub)
+                self.subs[i] = (spec, self._subscribe(spec))
+                tries = once.tries[spec.name]
+                self.get_logger().warning(
+                    f'{spec.name}: its latched message had not arrived {once.patience_s:.0f} s '
+                    f'after its publisher was matched; subscribed again'
+                    + ('' if tries < ONCE_TRIES else
+                       f' ({tries} times: recording without waiting for it)'))
+        return all(once.tries[t] >= ONCE_TRIES for t in once.since)
+
     def on_tick(self):
-        if not self.ready and self._matched():
+        if not self.ready and self._matched() and self._latched_in():
             for i in range(len(self.subs)):
                 self._topic(i)
             self.bag.write_metadata()
@@ -143,6 +176,8 @@ class RecorderNode(TeamNode):
                     j = bisect.bisect_right(self._clock_recv, recv)
                     self._clock_recv.insert(j, recv)
                     self._clock_sim.insert(j, clock_ns(data))
+                elif self.once:
+                    self.once.received(self.subs[i][0].name)
                 pending.append((recv, i, data, info['publication_sequence_number']))
                 n += 1
         return n

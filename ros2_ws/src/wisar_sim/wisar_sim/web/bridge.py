@@ -16,14 +16,14 @@ Every :data:`POLL_PERIOD_S` of wall time it takes what has arrived
 it to :meth:`MapState.ingest`; every :data:`DISCOVER_PERIOD_S` it looks for vehicles it does
 not know yet (``/<vehicle>/pose`` in the graph), so that it can join a running team, and
 re-subscribes to a terrain grid (latched, published once when the world starts) whose
-publisher it has seen for :data:`LATCHED_PATIENCE_S` without its message arriving (a new
-reader gets the latched sample again).
+publisher it has seen for :data:`~wisar_msgs_py.node_common.LATCHED_PATIENCE_S` without its
+message arriving (:class:`~wisar_msgs_py.node_common.LatchedWait`: a new reader gets the
+latched sample again).
 """
 
 from __future__ import annotations
 
 import re
-import time
 
 from rclpy.clock import Clock, ClockType
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -32,14 +32,12 @@ from rclpy.node import Node
 
 from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
-from wisar_msgs_py.node_common import PolledGroup, take_messages
+from wisar_msgs_py.node_common import LatchedWait, PolledGroup, take_messages
 from wisar_msgs_py.ros2cli import load_message_class
 from wisar_sim.web.state import map_topics
 
 POLL_PERIOD_S = 0.1
 DISCOVER_PERIOD_S = 2.0
-#: Wall seconds a latched topic may have a publisher without its message arriving.
-LATCHED_PATIENCE_S = 6.0
 NODE_NAME = T.MAP_NODE
 
 _POSE_TOPIC = re.compile(r'^/((?:uav|ugv)_[1-9][0-9]*)/pose$')
@@ -65,7 +63,7 @@ class BridgeNode(Node):
         self._group = PolledGroup()
         self._subs: list = []
         self._topics: set[str] = set()
-        self._latched_waiting: dict[str, float | None] = {}  # topic -> since when (steady)
+        self._latched_waiting = LatchedWait()  # terrain grids not received yet
         self.resubscribed: dict[str, int] = {}
         self._qos = {s.name: s for s in T.team_topics(())}
         self._subscribe(map_topics(()))
@@ -110,7 +108,7 @@ class BridgeNode(Node):
             elif spec.qos.latched:
                 qos = spec.qos
                 if topic in _ONCE:
-                    self._latched_waiting[topic] = None
+                    self._latched_waiting.expect(topic)
             else:
                 qos = _STREAM
             self._subs.append((topic, self._make_sub(topic, spec.type, qos)))
@@ -124,26 +122,17 @@ class BridgeNode(Node):
 
     def _check_latched(self) -> None:
         """Re-subscribe to the terrain grids whose message has not come although their
-        publisher has been matched for :data:`LATCHED_PATIENCE_S`."""
-        now = time.monotonic()
+        publisher has been matched for :data:`~wisar_msgs_py.node_common.LATCHED_PATIENCE_S`."""
+        waiting = self._latched_waiting
         for i, (topic, sub) in enumerate(self._subs):
-            if topic not in self._latched_waiting:
-                continue
-            if sub.get_publisher_count() < 1:
-                self._latched_waiting[topic] = None
-                continue
-            since = self._latched_waiting[topic]
-            if since is None:
-                self._latched_waiting[topic] = now
-            elif now - since >= LATCHED_PATIENCE_S:
+            if waiting.overdue(topic, sub.get_publisher_count() >= 1):
                 self.destroy_subscription(sub)
                 spec = self._spec(topic)
                 self._subs[i] = (topic, self._make_sub(topic, spec.type, spec.qos))
-                self._latched_waiting[topic] = now
-                self.resubscribed[topic] = self.resubscribed.get(topic, 0) + 1
+                self.resubscribed[topic] = waiting.tries[topic]
                 self.get_logger().warning(
-                    f'{topic}: its latched message had not arrived {now - since:.0f} s after '
-                    f'its publisher was matched; subscribed again')
+                    f'{topic}: its latched message had not arrived {waiting.patience_s:.0f} s '
+                    f'after its publisher was matched; subscribed again')
 
     def add_vehicle(self, name: str) -> None:
         self.state.add_vehicle(name)
@@ -162,7 +151,7 @@ class BridgeNode(Node):
         for topic, sub in self._subs:
             for msg, _ in take_messages(sub):
                 ingest(topic, msg)
-                if self._latched_waiting.pop(topic, 0) != 0:  # it came
+                if self._latched_waiting.received(topic):
                     self.get_logger().info(f'{topic}: received')
                 n += 1
         if self._latched_waiting:
