@@ -252,7 +252,11 @@ def test_heartbeat_round_trip():
     hb = C.heartbeat('uav_3', 'failsafe', ready=True, k=42)
     assert hb.level == hb.OK
     assert C.heartbeat_info(hb) == {'name': 'uav_3', 'state': 'failsafe', 'ready': True,
-                                    'k': 42, 'busy': False}
+                                    'k': 42, 'busy': False, 'inputs': 'uav_3'}
+    assert [kv.key for kv in hb.values] == ['ready', 'k', 'busy']  # its own inputs: unsaid
+    # a vehicle of a process whose team-wide subscriptions uav_1 holds says so
+    hb = C.heartbeat('ugv_2', 'running', ready=True, inputs='uav_1')
+    assert C.heartbeat_info(hb, 'ugv_2')['inputs'] == 'uav_1'
     hb = C.heartbeat('coordinator', 'starting', ready=False, busy=True)
     assert hb.level == hb.WARN and C.heartbeat_info(hb)['k'] is None
     assert C.heartbeat_info(hb)['busy'] is True
@@ -260,7 +264,8 @@ def test_heartbeat_round_trip():
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
     with pytest.raises(C.MessageError, match=r'heartbeat.name: must be .uav_3., got .uav_9.'):
         C.heartbeat_info(C.heartbeat('uav_9', 'running', ready=True), 'uav_3')
-    for key, value in (('k', 'NaN'), ('k', '1.5'), ('ready', 'yes'), ('busy', '1')):
+    for key, value in (('k', 'NaN'), ('k', '1.5'), ('ready', 'yes'), ('busy', '1'),
+                       ('inputs', 'world'), ('inputs', '')):
         bad = DiagnosticStatus(name='uav_9', values=[KeyValue(key=key, value=value)])
         with pytest.raises(C.MessageError, match=f'heartbeat.values.{key}: '):
             C.heartbeat_info(bad)

@@ -49,12 +49,12 @@ class Nodes:
         return self.add(CoordinatorNode(ctx=ctx, context=self.context,
                                         parameter_overrides=_params(**kw)))
 
-    def vehicle(self, ctx, name, **kw):
+    def vehicle(self, ctx, name, inputs=None, **kw):
         from wisar_agents.uav_node import UavNode
         from wisar_agents.ugv_node import UgvNode
         cls = UavNode if name.startswith('uav') else UgvNode
         kw.setdefault('use_sim_time', True)
-        return self.add(cls(ctx=ctx, context=self.context, namespace='/' + name,
+        return self.add(cls(ctx=ctx, context=self.context, namespace='/' + name, inputs=inputs,
                             parameter_overrides=_params(vehicle=name, **kw)))
 
     def plain(self, name):
@@ -80,9 +80,13 @@ def _spin(executor, predicate, timeout_s, what):
 
 
 # ------------------------------------------------------------------------------- the pipeline
-def test_team_in_one_process_gives_the_engines_events(ctx, nodes, ros_executor):
+@pytest.mark.parametrize('shared', [False, True], ids=['own_inputs', 'shared_inputs'])
+def test_team_in_one_process_gives_the_engines_events(ctx, nodes, ros_executor, shared):
     """Every node of example1 in lockstep: the coordinator's event log is the headless
-    engine's, event for event (same type, time and fields), for the same mission seed."""
+    engine's, event for event (same type, time and fields), for the same mission seed; with
+    each vehicle subscribed to the team-wide inputs itself, and with the vehicles sharing
+    them as a container's do."""
+    from wisar_agents.vehicle_node import SharedInputs
     from wisar_sim.engine import run_mission
     ref = run_mission(ctx, rng=np.random.SeedSequence(SEED))
     assert ref.found, 'precondition: the engine finds the target with this seed'
@@ -91,8 +95,10 @@ def test_team_in_one_process_gives_the_engines_events(ctx, nodes, ros_executor):
     hb = dict(heartbeat_timeout_s=30.0)
     world = nodes.world(ctx, seed=SEED, **hb)
     coord = nodes.coordinator(ctx, **hb)
-    for v in ctx.vehicles:
-        nodes.vehicle(ctx, v.name, **hb)
+    inputs = SharedInputs() if shared else None
+    vehicles = [nodes.vehicle(ctx, v.name, inputs=inputs, **hb) for v in ctx.vehicles]
+    n_subs = len({id(v.subs[0]) for v in vehicles})
+    assert n_subs == (1 if shared else len(vehicles))
     _spin(ros_executor, lambda: world.finished.done(), 120, 'the search to end')
     assert [e.to_dict() for e in coord.events] == [e.to_dict() for e in ref.events]
     assert coord.coord.found['uav'] == ref.found_by['uav']

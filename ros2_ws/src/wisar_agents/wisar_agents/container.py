@@ -5,8 +5,10 @@
 
 Each vehicle stays a node of its own: its namespace (``/uav_1``), its topics, its parameters
 (the section of its fully qualified name, ``/uav_1/uav_node``, in the params files), its
-heartbeat and its watchdogs; only the process, the executor and the mission context (the
-terrain and curves, mapped in once) are shared.  Killing the process loses exactly these
+heartbeat and its watchdogs; only the process, the executor, the mission context (the
+terrain and curves, mapped in once) and the subscriptions to the two team-wide inputs
+(``/world/observations`` and ``/search/commands``, each record decoded once for all:
+:class:`~wisar_agents.vehicle_node.SharedInputs`) are shared.  Killing the process loses exactly these
 vehicles; the coordinator re-plans the rest.  ``scripts/run_team.sh
 --vehicles-per-process K`` starts the team this way.
 """
@@ -46,6 +48,7 @@ def parse_vehicles(argv) -> list[str]:
 def main(args=None) -> int:
     from wisar_agents.uav_node import UavNode
     from wisar_agents.ugv_node import UgvNode
+    from wisar_agents.vehicle_node import SharedInputs
     argv = sys.argv if args is None else args
     try:
         names = parse_vehicles(argv[1:])
@@ -53,12 +56,13 @@ def main(args=None) -> int:
         print(f'{LABEL}: {exc}', file=sys.stderr)
         return 2
     shared = {}
+    inputs = SharedInputs()
 
     def maker(name):
         cls = UavNode if name.startswith('uav') else UgvNode
 
         def make():
-            node = cls(ctx=shared.get('ctx'), namespace=vehicle_namespace(name))
+            node = cls(ctx=shared.get('ctx'), inputs=inputs, namespace=vehicle_namespace(name))
             if node.name != name:
                 raise ValueError(f'vehicle: the node in {vehicle_namespace(name)} drives '
                                  f'{node.name} (its params file section names another)')

@@ -53,7 +53,7 @@ class VehicleNode(TeamNode):
     role = ''
     behaviour_class = None
 
-    def __init__(self, *, ctx=None, **node_kwargs):
+    def __init__(self, *, ctx=None, inputs: 'SharedInputs | None' = None, **node_kwargs):
         super().__init__(self.role, **node_kwargs)
         s = self.settings
         self.ctx = ctx if ctx is not None else load_context(s, self.get_logger())
@@ -90,10 +90,13 @@ class VehicleNode(TeamNode):
                                     terrain=ctx.terrain, altitude_m=self.spec.altitude_m,
                                     home_xy=self.spec.start)
             self.fix_pub = self.pub(NavSatFix, T.FIX, T.QOS_FIX)
+        # a node alone has inputs of its own; a container's vehicles share theirs
+        self.inputs = inputs if inputs is not None else SharedInputs()
+        obs_sub, cmd_sub = self.inputs.join(self)
         self.subs = [
-            self.sub(String, T.OBSERVATIONS, self._on_observation, T.QOS_STEP),
+            obs_sub,
             self.sub(Odometry, T.DETECTIONS, self._on_detection, T.QOS_STEP),
-            self.sub(String, T.COMMANDS, self._on_commands, T.QOS_STEP),
+            cmd_sub,
             self.sub(Path, T.PLAN, self._on_plan, T.QOS_STEP),
             self.sub(Odometry, T.TARGET, self._on_target, T.QOS_STEP),
         ]
@@ -144,12 +147,9 @@ class VehicleNode(TeamNode):
             self._try_step()
 
     # ------------------------------------------------------------------ inputs
-    def _on_observation(self, msg):
-        try:
-            b = C.parse_observations(C.loads(msg.data, 'observations'), self._known)
-        except C.MessageError as exc:
-            self.warn_throttled('bad_observation', f'dropped observations: {exc}')
-            return
+    def take_observations(self, b: C.ObservationBatch):
+        """A decoded ``/world/observations`` record (read only: a container's vehicles
+        share it)."""
         if b.k < self.k or self.name not in b.obs:
             return
         # The run has started: from now on a silent coordinator (or world) is a lost one
@@ -163,12 +163,9 @@ class VehicleNode(TeamNode):
         if self.attach(self._det, msg, 'detection'):
             self._try_step()
 
-    def _on_commands(self, msg):
-        try:
-            b = C.parse_commands(C.loads(msg.data, 'commands'), self._known)
-        except C.MessageError as exc:
-            self.warn_throttled('bad_commands', f'dropped a command batch: {exc}')
-            return
+    def take_commands(self, b: C.CommandBatch):
+        """A decoded ``/search/commands`` batch (read only: a container's vehicles share
+        it)."""
         if self.coordinator_lost or b.k < self.k - 1:
             return
         self.batches[b.k] = b
@@ -308,3 +305,51 @@ class VehicleNode(TeamNode):
         for att in (self._det, self._plans, self._targets):
             att.drop_before(now_ns)
 
+
+
+class SharedInputs:
+    """The team-wide inputs of the vehicle nodes of one process: one subscription to
+    ``/world/observations`` and one to ``/search/commands`` (made on the first node that
+    joins), however many vehicle nodes the process holds (a container), each record decoded
+    once and handed to every node in the order they joined (:meth:`VehicleNode.take_observations`,
+    :meth:`VehicleNode.take_commands`).  A step's reports then leave the process together.
+    What each node does with a record is what its own subscription would do: the nodes
+    stay nodes of their own (namespace, topics, heartbeat, watchdogs)."""
+
+    def __init__(self):
+        self.nodes: list[VehicleNode] = []
+        self.subs = None
+        self._known = None
+
+    def join(self, node: VehicleNode):
+        """Add ``node``; returns the two shared subscriptions (observations, commands)."""
+        if self.subs is None:
+            self._known = node._known
+            self.subs = (node.sub(String, T.OBSERVATIONS, self._on_observation, T.QOS_STEP),
+                         node.sub(String, T.COMMANDS, self._on_commands, T.QOS_STEP))
+        elif node._known != self._known:
+            raise ValueError(f'vehicle: {node.name} is not of the same team as '
+                             f'{self.nodes[0].name}')
+        self.nodes.append(node)
+        node.hb_inputs = self.nodes[0].name
+        return self.subs
+
+    def _hand_out(self, msg, parse, what: str, key: str, dropped: str, take: str) -> None:
+        """Decode ``msg`` (a ``what`` record) once with ``parse``, then ``node.<take>(it)``
+        for every node; a malformed one is dropped with each node's throttled warning."""
+        try:
+            record = parse(C.loads(msg.data, what), self._known)
+        except C.MessageError as exc:
+            for node in self.nodes:
+                node.warn_throttled(key, f'{dropped}: {exc}')
+            return
+        for node in self.nodes:
+            getattr(node, take)(record)
+
+    def _on_observation(self, msg):
+        self._hand_out(msg, C.parse_observations, 'observations', 'bad_observation',
+                       'dropped observations', 'take_observations')
+
+    def _on_commands(self, msg):
+        self._hand_out(msg, C.parse_commands, 'commands', 'bad_commands',
+                       'dropped a command batch', 'take_commands')

@@ -46,7 +46,7 @@ from wisar_coordinator.context import MissionContext
 from wisar_coordinator.decisions import Coordinator
 from wisar_msgs_py import conversions as C
 from wisar_msgs_py import topics as T
-from wisar_msgs_py.node_common import TeamNode, run_node
+from wisar_msgs_py.node_common import TeamNode, run_node, take_messages
 from wisar_msgs_py.types import Event
 
 #: Percentiles drawn on /search/iso_curves.
@@ -142,7 +142,7 @@ class CoordinatorNode(TeamNode):
                           for n in self.names}
         self.target_pubs = {n: self.pub(Odometry, T.vehicle_topic(n, T.TARGET), T.QOS_STEP)
                             for n in self.names}
-        self.reports_sub = self.sub(String, T.REPORTS, self._on_report, T.QOS_REPORTS_SUB)
+        self.reports_sub = self.sub(String, T.REPORTS, self._on_reports, T.QOS_REPORTS_SUB)
         self.sight_subs = [
             self.sub(Odometry, T.vehicle_topic(n, T.SIGHTINGS),
                      lambda m, n=n: self._on_sighting(n, m), T.QOS_STEP)
@@ -177,6 +177,7 @@ class CoordinatorNode(TeamNode):
 
     # ------------------------------------------------------------------ start-up, liveness
     def _on_heartbeat(self, name, info):
+        self.note_inputs(info)
         if self.watch.beat(name):
             if info['ready']:
                 self.ready_peers.add(name)
@@ -211,7 +212,8 @@ class CoordinatorNode(TeamNode):
 
     def _links_ready(self) -> bool:
         n = len(self.names)
-        if self.commands_pub.get_subscription_count() < n + 1:
+        # the world's reader, and the vehicles' (one per process of vehicles sharing theirs)
+        if self.commands_pub.get_subscription_count() < self.input_readers(self.names) + 1:
             return False
         if self.reports_sub.get_publisher_count() < n:
             return False
@@ -300,6 +302,13 @@ class CoordinatorNode(TeamNode):
             return
         if self._waiting.get(name):
             self._take_waiting(name)
+
+    def _on_reports(self, msg: String):
+        """A report, and every other that has arrived meanwhile (one executor turn for
+        the burst a process of several vehicles sends, instead of one per report)."""
+        self._on_report(msg)
+        for more, _ in take_messages(self.reports_sub):
+            self._on_report(more)
 
     def _on_report(self, msg: String):
         try:

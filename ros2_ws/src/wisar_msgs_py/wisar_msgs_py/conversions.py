@@ -624,11 +624,13 @@ def string_to_event(msg: String, known_vehicles=None) -> Event:
 
 # ============================================================================ heartbeat
 def heartbeat(name: str, state: str, *, ready: bool, k: int | None = None,
-              busy: bool = False, hardware_id: str = '') -> DiagnosticStatus:
+              busy: bool = False, hardware_id: str = '', inputs: str = '') -> DiagnosticStatus:
     """A node's heartbeat: ``level`` OK when ready, WARN otherwise; ``message`` its state
     (``starting``, ``ready``, ``running``, ``failsafe``, ``world_silent``, ``done``);
     ``values``: ``ready``, ``k`` (the last step it ran) and ``busy`` (inside a long
-    computation: a re-plan, or construction)."""
+    computation: a re-plan, or construction); and ``inputs`` for a vehicle whose team-wide
+    subscriptions are another's (vehicles sharing a process: the name of the one holding
+    them), so that the world knows how many readers of its observations to wait for."""
     msg = DiagnosticStatus()
     msg.level = DiagnosticStatus.OK if ready else DiagnosticStatus.WARN
     msg.name = name
@@ -637,6 +639,8 @@ def heartbeat(name: str, state: str, *, ready: bool, k: int | None = None,
     msg.values = [KeyValue(key='ready', value='true' if ready else 'false'),
                   KeyValue(key='k', value='' if k is None else str(int(k))),
                   KeyValue(key='busy', value='true' if busy else 'false')]
+    if inputs and inputs != name:
+        msg.values.append(KeyValue(key='inputs', value=inputs))
     return msg
 
 
@@ -655,8 +659,12 @@ def heartbeat_info(msg: DiagnosticStatus, expect_name: str | None = None,
     k = vals.get('k', '')
     if k and not (k.lstrip('-').isdigit() and len(k) < 19):
         raise MessageError(f'{where}.values.k: must be a whole number, got {k!r}')
+    if 'inputs' in vals and not is_vehicle_name(vals['inputs']):
+        raise MessageError(f'{where}.values.inputs: must be a vehicle name, '
+                           f'got {vals["inputs"]!r}')
     return {'name': msg.name, 'state': msg.message, 'ready': vals.get('ready') == 'true',
-            'k': int(k) if k else None, 'busy': vals.get('busy') == 'true'}
+            'k': int(k) if k else None, 'busy': vals.get('busy') == 'true',
+            'inputs': vals.get('inputs') or msg.name}
 
 
 # ============================================================================ terrain

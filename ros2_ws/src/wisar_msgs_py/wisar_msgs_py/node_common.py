@@ -74,6 +74,8 @@ class TeamNode(Node):
         self.settings = P.from_node(self, role)
         self.role = role
         self.hb_name = self.settings.vehicle if role in ('uav', 'ugv') else P.node_name(role)
+        self.hb_inputs = ''  # a vehicle sharing another's subscriptions: that one's name
+        self._inputs_of: dict[str, str] = {}  # vehicle -> whose team-wide readers it uses
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.finished = Future()
         self.state = 'starting'
@@ -139,7 +141,8 @@ class TeamNode(Node):
             if self._busy or time.monotonic() - self._last_tick < STALL_S:
                 try:
                     self._hb_pub.publish(heartbeat(self.hb_name, self.state, ready=self.ready,
-                                                   k=self.k_now, busy=self._busy > 0))
+                                                   k=self.k_now, busy=self._busy > 0,
+                                                   inputs=self.hb_inputs))
                 except Exception:  # the context is shutting down
                     return
 
@@ -185,6 +188,17 @@ class TeamNode(Node):
             except Exception:  # noqa: BLE001 - the context is gone (shutting down)
                 return False
         return True
+
+    def note_inputs(self, info: dict) -> None:
+        """Note, from a vehicle's heartbeat, whose subscriptions to the team-wide topics
+        (observations, commands) it uses: its own, or those of the vehicle holding them for
+        its process (:class:`~wisar_agents.vehicle_node.SharedInputs`)."""
+        self._inputs_of[info['name']] = info['inputs']
+
+    def input_readers(self, names) -> int:
+        """How many readers the vehicles ``names`` have on a team-wide topic: one each, or
+        one per process of vehicles sharing theirs (as their heartbeats said)."""
+        return len({self._inputs_of.get(n, n) for n in names})
 
     @property
     def published(self) -> dict[str, int]:
@@ -304,7 +318,8 @@ class PolledGroup(CallbackGroup):
 
 
 def take_messages(sub) -> list:
-    """Every message waiting in subscription ``sub`` (of a :class:`PolledGroup`), as
+    """Every message waiting in subscription ``sub`` (of a :class:`PolledGroup`, or any
+    subscription from its own callback: the rest of a burst in the same turn), as
     ``(message, info)`` pairs, ``info`` rmw's message info (``received_timestamp``,
     ``publication_sequence_number``, ...).  ``message`` is the CDR bytes for a ``raw``
     subscription.  A sample that rclpy cannot turn into a message (see

@@ -132,6 +132,8 @@ class WorldNode(TeamNode):
         watch = self.watch if name == T.COORDINATOR_NODE else self.vehicle_watch
         if watch.beat(name) and info['ready']:
             self.ready_peers.add(name)
+        if name != T.COORDINATOR_NODE:
+            self.note_inputs(info)
 
     def _watchers(self) -> list[str]:
         """The recorder and the live map of the run, when it has them."""
@@ -156,7 +158,7 @@ class WorldNode(TeamNode):
     def _own_links_ready(self) -> bool:
         if self.commands_sub.get_publisher_count() < 1:
             return False
-        if self.obs_pub.get_subscription_count() < len(self.names):
+        if self.obs_pub.get_subscription_count() < self.input_readers(self.names):
             return False
         return (all(self.det_pubs[n].get_subscription_count() >= 1 for n in self.names)
                 and self.recorder_matched())
