@@ -6,6 +6,12 @@ sets ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and RMW_IMPLEMENTATI
 os.environ (dropping the deprecated ROS_LOCALHOST_ONLY), so in-process rclpy and every child
 process inherit them.
 
+The tests stop their children with SIGINT, as Ctrl-C would.  A shell starts a background
+job with SIGINT ignored, and an ignored signal stays ignored across exec, so a suite started
+in the background (``scripts/test.sh &``) would see children that cannot be interrupted: the
+session then takes SIGINT back (Python's KeyboardInterrupt), and its children start with the
+default disposition.
+
 Fixtures:
 
 * ``ros_domain_id``   -- the reserved id (int).
@@ -25,6 +31,7 @@ Mark tests that start ROS processes or contexts with ``@pytest.mark.ros``.
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 
@@ -34,6 +41,8 @@ _RESERVATION = {}
 
 
 def pytest_configure(config):
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     if 'socket' in _RESERVATION:
         return
     domain_id, sock = rosproc.reserve_domain_id()
