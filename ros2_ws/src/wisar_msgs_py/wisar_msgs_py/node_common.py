@@ -363,7 +363,10 @@ class LatchedWait:
 
     def received(self, topic: str) -> bool:
         """Note that ``topic``'s message came; whether it was awaited."""
-        return self.since.pop(topic, 0) != 0
+        if topic not in self.since:
+            return False
+        del self.since[topic]
+        return True
 
     def overdue(self, topic: str, matched: bool, now: float | None = None) -> bool:
         """Whether ``topic`` (awaited) has had its publisher ``matched`` for the patience
@@ -383,6 +386,11 @@ class LatchedWait:
         self.since[topic] = now
         self.tries[topic] += 1
         return True
+
+    def warning(self, topic: str) -> str:
+        """What to log when ``topic`` was :meth:`overdue` and is subscribed again."""
+        return (f'{topic}: its latched message had not arrived {self.patience_s:.0f} s after '
+                f'its publisher was matched; subscribed again ({self.tries[topic]} times)')
 
     def __contains__(self, topic: str) -> bool:
         return topic in self.since

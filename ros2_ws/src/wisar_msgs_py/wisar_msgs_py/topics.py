@@ -42,6 +42,8 @@ ELEVATION = '/world/elevation'
 ORIGIN = '/world/origin'
 #: The elevation in metres (sensor_msgs/Image, 32FC1, the cells of the grids above; latched).
 ELEVATION_M = '/world/elevation_m'
+#: What the world publishes once, latched, when it starts (the last only when geo-referenced).
+WORLD_LATCHED = (OBSTACLES, TREE_COVER, ELEVATION, ELEVATION_M, ORIGIN)
 #: Ground truth of the targets for displays (geometry_msgs/PoseArray, true targets first).
 TARGETS = '/world/targets'
 #: Step records (std_msgs/String, one JSON object each).

@@ -17,8 +17,8 @@ Nothing is dropped in lockstep: the recorder reports ``ready`` in its heartbeat 
 heartbeat``) only once each of its subscriptions has matched all the topic's publishers, and
 the team's nodes (parameter ``recorder``) are ready only once their publishers have matched
 the recorder's subscriptions; the world and the coordinator wait for it before the search
-starts.  It is ready only once the terrain the world latched at its start (:data:`ONCE`) is
-in as well: Fast DDS does not always hand a latched history to a late-joining reader, so a
+starts.  It is ready only once the terrain the world latched at its start
+(:data:`~wisar_msgs_py.topics.WORLD_LATCHED`) is in as well: Fast DDS does not always hand a latched history to a late-joining reader, so a
 subscription whose message has not come a while after it matched is made again
 (:class:`~wisar_msgs_py.node_common.LatchedWait`), up to :data:`ONCE_TRIES` times.  Its subscriptions are not run by the executor: a steady timer takes whatever has
 arrived every :data:`POLL_PERIOD_S` (one executor turn per poll instead of one per message).
@@ -46,10 +46,9 @@ from wisar_sim.bag import BagWriter, qos_dict
 
 #: Wall seconds between two takes of everything that has arrived.
 POLL_PERIOD_S = 0.1
-#: The latched topics the world publishes once, before the search: the recorder is ready
-#: only once their message is in (the bag of a run has its terrain).
-ONCE = (T.OBSTACLES, T.TREE_COVER, T.ELEVATION, T.ELEVATION_M, T.ORIGIN)
-#: How many times a subscription to one of them is made again (every
+#: How many times a subscription to a topic the world latched at its start
+#: (:data:`~wisar_msgs_py.topics.WORLD_LATCHED`; the recorder is ready only once their
+#: messages are in, so that the bag of a run has its terrain) is made again (every
 #: :data:`~wisar_msgs_py.node_common.LATCHED_PATIENCE_S`) before the recorder gives up
 #: waiting for it and records without it (a warning says so).
 ONCE_TRIES = 3
@@ -96,7 +95,7 @@ class RecorderNode(TeamNode):
             'wisar.scenario_dir': str(base or '')})
         self._group = PolledGroup()
         self.subs = [(spec, self._subscribe(spec)) for spec in self.specs]
-        self.once = LatchedWait(sp.name for sp in self.specs if sp.name in ONCE)
+        self.once = LatchedWait(sp.name for sp in self.specs if sp.name in T.WORLD_LATCHED)
         self._clock_index = next(i for i, (sp, _) in enumerate(self.subs) if sp.name == T.CLOCK)
         self._topics = [None] * len(self.subs)  # bag topics, registered once matched
         self._pending: list = []  # (received_ns, sub index, cdr, sequence)
@@ -117,7 +116,7 @@ class RecorderNode(TeamNode):
         return all(sub.get_publisher_count() >= spec.publishers for spec, sub in self.subs)
 
     def _latched_in(self) -> bool:
-        """Whether the world's latched messages (:data:`ONCE`) are in, or given up; a
+        """Whether the world's latched messages are in, or given up; a
         subscription whose message is overdue is made again (a new reader gets it)."""
         once = self.once
         for i, (spec, sub) in enumerate(self.subs):
@@ -129,12 +128,9 @@ class RecorderNode(TeamNode):
                     continue
                 self.destroy_subscription(sub)
                 self.subs[i] = (spec, self._subscribe(spec))
-                tries = once.tries[spec.name]
                 self.get_logger().warning(
-                    f'{spec.name}: its latched message had not arrived {once.patience_s:.0f} s '
-                    f'after its publisher was matched; subscribed again'
-                    + ('' if tries < ONCE_TRIES else
-                       f' ({tries} times: recording without waiting for it)'))
+                    once.warning(spec.name) + ('' if once.tries[spec.name] < ONCE_TRIES else
+                                               '; recording without waiting for it'))
         return all(once.tries[t] >= ONCE_TRIES for t in once.since)
 
     def on_tick(self):

@@ -48,8 +48,6 @@ _DEEP = {T.REPORTS: T.QosSpec(1000, reliable=False), T.EVENTS: T.QOS_EVENTS}
 _STREAM = T.QosSpec(100, reliable=False)
 #: The map is ready (its heartbeat) once these subscriptions have matched a publisher.
 _AWAITED = (T.CLOCK, T.EVENTS, T.ISO_CURVES)
-#: Latched topics published once, at the world's start: their message is due at once.
-_ONCE = (T.OBSTACLES, T.TREE_COVER, T.ELEVATION)
 
 
 class BridgeNode(Node):
@@ -64,7 +62,6 @@ class BridgeNode(Node):
         self._subs: list = []
         self._topics: set[str] = set()
         self._latched_waiting = LatchedWait()  # terrain grids not received yet
-        self.resubscribed: dict[str, int] = {}
         self._qos = {s.name: s for s in T.team_topics(())}
         self._subscribe(map_topics(()))
         for v in vehicles:
@@ -107,7 +104,7 @@ class BridgeNode(Node):
                 qos = _SAMPLED
             elif spec.qos.latched:
                 qos = spec.qos
-                if topic in _ONCE:
+                if topic in T.WORLD_LATCHED:  # published once, at the world's start
                     self._latched_waiting.expect(topic)
             else:
                 qos = _STREAM
@@ -129,10 +126,7 @@ class BridgeNode(Node):
                 self.destroy_subscription(sub)
                 spec = self._spec(topic)
                 self._subs[i] = (topic, self._make_sub(topic, spec.type, spec.qos))
-                self.resubscribed[topic] = waiting.tries[topic]
-                self.get_logger().warning(
-                    f'{topic}: its latched message had not arrived {waiting.patience_s:.0f} s '
-                    f'after its publisher was matched; subscribed again')
+                self.get_logger().warning(waiting.warning(topic))
 
     def add_vehicle(self, name: str) -> None:
         self.state.add_vehicle(name)
