@@ -188,6 +188,51 @@ def test_recorder_logs_messages_at_the_simulated_time_they_arrived(ros_context, 
     del rclpy
 
 
+@pytest.mark.ros
+def test_recorder_counts_a_poll_that_filled_a_queue(ros_context, ros_executor, ros_node,
+                                                    tmp_path, monkeypatch):
+    """Each subscription keeps RECORD_DEPTH samples (KEEP_LAST): a burst longer than that
+    between two polls keeps the latest, and the recorder counts the full queue (a possible
+    loss) instead of passing over it in silence; a shorter burst is no loss."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.parameter import Parameter
+    from rosbags.rosbag2 import Reader
+    from wisar_sim import recorder_node as R
+
+    import rosproc
+    monkeypatch.setattr(R, 'RECORD_DEPTH', 5)
+    rec = R.RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('bag_dir', value=str(tmp_path / 'bag'))])
+    ros_executor.add_node(rec)
+    team = ros_node('fake_team', start_parameter_services=False)
+    pose = team.create_publisher(PoseStamped, '/uav_1/pose', T.QOS_POSE.profile())
+    sub = dict((s.name, sub) for s, sub in rec.subs)['/uav_1/pose']
+    depth = sub.qos_profile.depth
+    assert depth == max(5, T.QOS_POSE.depth)
+    rosproc.spin_until(ros_executor, lambda: sub.get_publisher_count() >= 1
+                       and pose.get_subscription_count() >= 1, 20, 'the recorder matched')
+
+    def burst(xs):
+        for x in xs:
+            pose.publish(C.pose_stamped((float(x), 0.0), 8000.0 + x))
+        n = [0]
+        rosproc.spin_until(ros_executor, lambda: (n.__setitem__(0, n[0] + rec.take_all()),
+                                                  n[0] >= min(len(xs), depth))[1],
+                           10, 'the burst')
+        return n[0]
+
+    assert burst(range(depth - 1)) == depth - 1 and rec.possible_drops == {}
+    assert burst(range(100, 100 + depth + 3)) == depth  # the oldest 3 overwritten
+    assert rec.possible_drops == {'/uav_1/pose': 1}
+    ros_executor.remove_node(rec)
+    rec.destroy_node()
+    with Reader(tmp_path / 'bag') as r:
+        conn = {c.topic: c for c in r.connections}
+        xs = [_store().deserialize_cdr(raw, c.msgtype).pose.position.x
+              for c, _, raw in r.messages(connections=[conn['/uav_1/pose']])]
+    assert xs == list(range(depth - 1)) + list(range(103, 100 + depth + 3))
+
+
 def test_latched_wait_says_when_a_matched_topic_is_overdue():
     from wisar_msgs_py.node_common import LatchedWait
     w = LatchedWait(['/a', '/b'], patience_s=6.0)

@@ -3,7 +3,8 @@
 ``run_team.sh --record DIR`` starts it beside the team (``recorder_node --ros-args
 --params-file FILE``, node ``/recorder``).  It subscribes to every topic of the team
 (:func:`wisar_msgs_py.topics.team_topics`: the same names, types and QoS as the publishers,
-reliable, transient-local where they are latched, keeping every sample) and writes each
+reliable, transient-local where they are latched, a deep queue of :data:`RECORD_DEPTH`
+samples per topic) and writes each
 message as the CDR bytes it arrived in (``raw`` subscriptions), with its ``ros2msg`` schema,
 into ``DIR/DIR_0.mcap`` (:class:`wisar_sim.bag.BagWriter`); ``DIR/metadata.yaml`` says what the
 bag holds, with the QoS profiles the publishers offered (from the graph).
@@ -46,6 +47,15 @@ from wisar_sim.bag import BagWriter, qos_dict
 
 #: Wall seconds between two takes of everything that has arrived.
 POLL_PERIOD_S = 0.1
+#: Samples each subscription keeps until they are taken (KEEP_LAST): far more than arrive
+#: on any topic between two polls (the busiest, ``/search/reports``, gets one report per
+#: vehicle and step: about 50 in 100 ms for example1's 13 vehicles at 35 steps a second).
+#: KEEP_ALL would say "never drop" outright, but a KEEP_ALL reader costs every writer of
+#: the team: measured on example1 (lockstep, the whole 3000 s), the team's own CPU rose by
+#: 30 s (+18 %) with KEEP_ALL subscriptions against 11 s with these, the search loop by
+#: 23 % against 9 %.  A poll that takes this many from one subscription may have lost the
+#: oldest: the recorder counts it (``possible_drops``) and warns.
+RECORD_DEPTH = 2000
 #: How many times a subscription to a topic the world latched at its start
 #: (:data:`~wisar_msgs_py.topics.WORLD_LATCHED`; the recorder is ready only once their
 #: messages are in, so that the bag of a run has its terrain) is made again (every
@@ -69,9 +79,9 @@ def clock_ns(cdr: bytes) -> int:
 
 
 def subscription_qos(spec: T.QosSpec) -> QoSProfile:
-    """What the recorder asks for: the publishers' reliability and durability, and every
-    sample kept until it is taken."""
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=spec.depth,
+    """What the recorder asks for: the publishers' reliability and durability, and
+    :data:`RECORD_DEPTH` samples kept until they are taken."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(RECORD_DEPTH, spec.depth),
                       reliability=(ReliabilityPolicy.RELIABLE if spec.reliable
                                    else ReliabilityPolicy.BEST_EFFORT),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.latched
@@ -102,6 +112,7 @@ class RecorderNode(TeamNode):
         self._clock_recv: list[int] = []  # reception times of /clock messages (sorted)
         self._clock_sim: list[int] = []  # and their times
         self.stats = {'polls': 0, 'poll_s': 0.0, 'take_s': 0.0, 'write_s': 0.0}
+        self.possible_drops: dict[str, int] = {}  # topic -> polls that filled its queue
         self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
         self.get_logger().info(f'recorder: {len(self.subs)} topics into {self.bag.directory}')
 
@@ -165,8 +176,15 @@ class RecorderNode(TeamNode):
         clock = self._clock_index
         pending = self._pending
         now = time.time_ns()
-        for i, (_, sub) in enumerate(self.subs):
-            for data, info in take_messages(sub):
+        for i, (spec, sub) in enumerate(self.subs):
+            taken = take_messages(sub)
+            if len(taken) >= sub.qos_profile.depth:
+                self.possible_drops[spec.name] = self.possible_drops.get(spec.name, 0) + 1
+                self.warn_throttled(
+                    'queue_full', f'{spec.name}: {len(taken)} messages in one poll, as many '
+                    f'as the queue holds: older ones may have been dropped (the recorder '
+                    f'fell behind)')
+            for data, info in taken:
                 recv = info['received_timestamp'] or now  # (an rmw that does not stamp)
                 if i == clock:
                     j = bisect.bisect_right(self._clock_recv, recv)
@@ -223,7 +241,9 @@ class RecorderNode(TeamNode):
             print(f'[recorder] wrote {self.bag.message_count} messages on '
                   f'{len(self.bag.topics)} topics to {self.bag.directory} '
                   f'({st["polls"]} polls: {st["poll_s"]:.2f} CPU s, taking {st["take_s"]:.2f} s, '
-                  f'writing {st["write_s"]:.2f} s; {time.process_time():.2f} CPU s in all)',
+                  f'writing {st["write_s"]:.2f} s; {time.process_time():.2f} CPU s in all)'
+                  + (f'; queues filled (messages may be missing): {self.possible_drops}'
+                     if self.possible_drops else ''),
                   file=sys.stderr, flush=True)
         return super().destroy_node()
 
