@@ -3,7 +3,7 @@
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 
-from wisar_coordinator.coverage import (detection_times, first_contacts,
+from wisar_coordinator.coverage import (detection_times, first_contacts, target_boxes,
                                         first_contacts_reference, sample_trajectories,
                                         segment_contact)
 from wisar_msgs_py.types import Trajectory
@@ -64,6 +64,14 @@ def test_first_contacts_equals_per_step_reference():
     assert_array_equal(k2, k_ref)
     assert_array_equal(k3, k_ref)
     assert_allclose(f2[k2 >= 0], f_ref[k2 >= 0], atol=1e-12)
+    # The targets' boxes built once and handed in (a planner checking the same samples
+    # against many vehicle sets) give the same result, with chunks too.
+    for block, chunk in ((8, 4_000_000), (5, 700)):
+        boxes = target_boxes(txy, block)
+        k4, f4 = first_contacts(vxy, txy, rad, block=block, chunk_elements=chunk,
+                                target_boxes=boxes)
+        assert_array_equal(k4, k_ref)
+        assert_array_equal(f4[k4 >= 0], first_contacts(vxy, txy, rad, block=block)[1][k4 >= 0])
 
 
 def test_first_contacts_visibility_rule():

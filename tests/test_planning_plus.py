@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from planning_fixtures import analytic_curves
 from wisar_coordinator.coverage import first_contacts_reference
@@ -19,6 +19,7 @@ from wisar_coordinator.planning.plus import (PlanScorer, PlusOptions, Serpentine
                                              uav_groups)
 from wisar_msgs_py.scenario import VehicleSpec, load_scenario
 from wisar_msgs_py.terrain import Terrain
+from wisar_msgs_py.types import Trajectory
 
 TWO_PI = 2 * math.pi
 FAST = PlusOptions(samples=200, eval_dt_s=10.0, band_starts_pct=(10.0, 30.0))
@@ -245,6 +246,21 @@ def test_scorer_uav_times_equal_a_fine_swept_check(curves):
     assert hit.sum() > 100
     assert np.array_equal(np.isfinite(t_ours), hit)
     assert_allclose(t_ours[hit], t_ref[hit], atol=0.2)
+    # The compiled loop (which stops each sample at its first sighting) gives exactly the
+    # numpy version's minimum over every pair, here and on a wandering random flight.
+    scorer = PlanScorer(ev, 4600.0)
+    assert_array_equal(t_ours, scorer.uav_times(r.trajectory, 30.0, 50.0, 1.5,
+                                                compiled=False))
+    # and with samples that come and go under trees
+    scorer = PlanScorer(EvalSet(ev.times, xy, rng.uniform(size=vis.shape) < 0.6), 4600.0)
+    tt = np.sort(rng.uniform(3550.0, 4650.0, 400))
+    # random hops across the band where the still samples are
+    wander = Trajectory(tt, curves.point(rng.uniform(0, TWO_PI / 4, 400), tt,
+                                         rng.uniform(25, 55, 400)))
+    for radius in (10.0, 30.0, 80.0):
+        fast = scorer.uav_times(wander, radius, 60.0, 1.5)
+        assert np.isfinite(fast).sum() > 20
+        assert_array_equal(fast, scorer.uav_times(wander, radius, 60.0, 1.5, compiled=False))
 
 
 # ------------------------------------------------------------------------------- plans

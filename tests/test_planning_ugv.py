@@ -127,6 +127,22 @@ def test_grid_shortest_path_is_dijkstra():
     assert dt[-1] <= raw_dt[-1]
     sampled = np.concatenate([np.linspace(a, b, 50) for a, b in zip(xy[:-1], xy[1:])])
     assert ter.traversable(sampled).all()
+    # A search stopped at a travel time beyond the goal's gives the same path; one stopped
+    # short of it finds no path.
+    lim_xy, lim_dt = g.path((-300.0, 0.0), (300.0, 0.0), limit_s=raw_dt[-1] + 5.0)
+    assert_array_equal(lim_xy, xy)
+    assert_array_equal(lim_dt, dt)
+    with pytest.raises(ValueError, match='unreachable'):
+        g.path((-300.0, 0.0), (300.0, 0.0), limit_s=0.5 * raw_dt[-1])
+    # Only the first until_s of it: the whole path's vertices up to the first one at or
+    # after until_s, smoothed or not.
+    for smooth, (full_xy, full_dt) in ((True, (xy, dt)), (False, (raw_xy, raw_dt))):
+        for until in (0.3 * full_dt[-1], full_dt[2], full_dt[2] + 0.5, 2.0 * full_dt[-1]):
+            px, pt = g.path((-300.0, 0.0), (300.0, 0.0), smooth=smooth, until_s=until)
+            k = int(np.searchsorted(full_dt, until, side='left'))
+            assert_array_equal(px, full_xy[:k + 1])
+            assert_array_equal(pt, full_dt[:k + 1])
+            assert pt[-1] >= min(until, full_dt[-1])
 
 
 def test_batched_ugvs_and_deterministic(circles):

@@ -17,6 +17,25 @@ import numpy as np
 from .jit import njit
 
 
+@njit(cache=True, inline='always')
+def _touch(d0x, d0y, ddx, ddy, rr):
+    """The first fraction of an interval at which a relative motion ``d0 + s dd`` comes
+    within ``sqrt(rr)`` (0 when it starts inside), or -1 for none: the arithmetic of
+    :func:`.coverage.segment_contact`, the same operations in the same order."""
+    c = d0x * d0x + d0y * d0y - rr
+    bq = d0x * ddx + d0y * ddy
+    if c <= 0.0:
+        return 0.0
+    aq = ddx * ddx + ddy * ddy
+    disc = bq * bq - aq * c
+    if not (bq < 0.0 and disc >= 0.0):
+        return -1.0
+    s = c / (-bq + math.sqrt(max(disc, 0.0)))
+    if not (s >= 0.0 and s <= 1.0):
+        return -1.0
+    return s
+
+
 @njit(cache=True)
 def contact_pairs(vxy, txy, rad, vbox_g, tbox, block, vis, use_vis, applies, steps, fracs):
     """Fill ``steps`` ``(n, V)`` and ``fracs`` with each pair's first contact (left as they
@@ -46,19 +65,9 @@ def contact_pairs(vxy, txy, rad, vbox_g, tbox, block, vis, use_vis, applies, ste
                     d0y = txy[i, k, 1] - vxy[v, k, 1]
                     ddx = (txy[i, k + 1, 0] - vxy[v, k + 1, 0]) - d0x
                     ddy = (txy[i, k + 1, 1] - vxy[v, k + 1, 1]) - d0y
-                    c = d0x * d0x + d0y * d0y - rr
-                    bq = d0x * ddx + d0y * ddy
-                    if c <= 0.0:
-                        frac = 0.0
-                    else:
-                        aq = ddx * ddx + ddy * ddy
-                        disc = bq * bq - aq * c
-                        if not (bq < 0.0 and disc >= 0.0):
-                            continue
-                        s = c / (-bq + math.sqrt(max(disc, 0.0)))
-                        if not (s >= 0.0 and s <= 1.0):
-                            continue
-                        frac = s
+                    frac = _touch(d0x, d0y, ddx, ddy, rr)
+                    if frac < 0.0:
+                        continue
                     if use_vis and applies[v]:
                         seen = vis[i, k + 1] if frac > 0.5 else vis[i, k]
                         if not seen:
@@ -69,3 +78,61 @@ def contact_pairs(vxy, txy, rad, vbox_g, tbox, block, vis, use_vis, applies, ste
                     break
                 if done:
                     break
+
+
+@njit(cache=True)
+def first_sightings(tt, vxy, T, sxy, near, m0k, m1k, jv, wv, vis, radius, dt, out):
+    """First time a UAV flying the polyline ``vxy`` ``(M, 2)`` (vertex times ``tt``) sees
+    each sample, into ``out`` ``(N,)`` (left as it is where never): the loop of
+    :meth:`.planning.plus.PlanScorer.uav_times`.
+
+    ``sxy`` ``(N, S, 2)`` the samples at the times ``T``, linear in between; ``near``
+    ``(N, S)`` the candidate sample times (the UAV within reach); ``m0k``, ``m1k`` ``(S,)``
+    the UAV segments overlapping ``[T_(k-1), T_(k+1)]``; ``jv``, ``wv`` ``(M,)`` each vertex
+    time's sample interval and weight; ``vis`` ``(N, S)`` whether a sample is visible from
+    the air.  Each (sample, segment) pair is tested once, with the arithmetic of
+    :func:`.coverage.segment_contact` in scalar form and in time order, and a sample's loop
+    stops at the first segment that starts after its earliest sighting so far (no later
+    segment can see it sooner): the numpy version's minimum, without testing the rest."""
+    N = sxy.shape[0]
+    S = T.shape[0]
+    rr = radius * radius
+    for i in range(N):
+        best = out[i]
+        last = -1
+        stop = False
+        for k in range(S):
+            if not near[i, k]:
+                continue
+            lo = m0k[k]
+            if last > lo:
+                lo = last
+            hi = m1k[k]
+            if hi > last:
+                last = hi
+            for m in range(lo, hi):
+                if tt[m] >= best:
+                    stop = True
+                    break
+                j0, w0 = jv[m], wv[m]
+                j1, w1 = jv[m + 1], wv[m + 1]
+                b0x = sxy[i, j0, 0] * (1.0 - w0) + sxy[i, j0 + 1, 0] * w0
+                b0y = sxy[i, j0, 1] * (1.0 - w0) + sxy[i, j0 + 1, 1] * w0
+                b1x = sxy[i, j1, 0] * (1.0 - w1) + sxy[i, j1 + 1, 0] * w1
+                b1y = sxy[i, j1, 1] * (1.0 - w1) + sxy[i, j1 + 1, 1] * w1
+                d0x = b0x - vxy[m, 0]
+                d0y = b0y - vxy[m, 1]
+                ddx = (b1x - vxy[m + 1, 0]) - d0x
+                ddy = (b1y - vxy[m + 1, 1]) - d0y
+                frac = _touch(d0x, d0y, ddx, ddy, rr)
+                if frac < 0.0:
+                    continue
+                tc = tt[m] + frac * (tt[m + 1] - tt[m])
+                kk = min(max(int(np.rint((tc - T[0]) / max(dt, 1e-9))), 0), S - 1)
+                if not vis[i, kk]:
+                    continue
+                if tc < best:
+                    best = tc
+            if stop:
+                break
+        out[i] = best

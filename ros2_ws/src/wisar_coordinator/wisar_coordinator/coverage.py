@@ -78,9 +78,18 @@ def _block_boxes(xy, nblk: int, block: int):
     return np.stack([lo[..., 0], hi[..., 0], lo[..., 1], hi[..., 1]], axis=-1)
 
 
+def target_boxes(target_xy, block: int = DEFAULT_BLOCK):
+    """The targets' block bounding boxes as :func:`first_contacts` builds them, for a caller
+    that checks the same targets against many vehicle sets (``target_boxes=``)."""
+    txy = np.asarray(target_xy, dtype=float)
+    S = txy.shape[1] - 1
+    block = max(1, min(int(block), S))
+    return _block_boxes(txy, -(-S // block), block)
+
+
 def first_contacts(vehicle_xy, target_xy, radius_m, *, target_visible=None,
                    visibility_applies=None, block: int = DEFAULT_BLOCK,
-                   chunk_elements: int = DEFAULT_CHUNK_ELEMENTS):
+                   chunk_elements: int = DEFAULT_CHUNK_ELEMENTS, target_boxes=None):
     """First contact of every target with every vehicle.
 
     ``vehicle_xy``: shape ``(V, S+1, 2)``; ``target_xy``: shape ``(N, S+1, 2)``, both sampled
@@ -92,6 +101,8 @@ def first_contacts(vehicle_xy, target_xy, radius_m, *, target_visible=None,
     Returns ``(step_index, frac)``, both shape ``(N, V)``: the first interval ``k`` in
     ``0..S-1`` with a (visible) contact, or -1 for never; and the fraction in [0, 1] of that
     interval at which the distance first reaches the radius (NaN where there is none).
+    ``target_boxes``: :func:`target_boxes` of ``target_xy`` with the same ``block``, when the
+    caller has them (the same result, without building them again).
     """
     vxy = np.asarray(vehicle_xy, dtype=float)
     txy = np.asarray(target_xy, dtype=float)
@@ -131,7 +142,8 @@ def first_contacts(vehicle_xy, target_xy, radius_m, *, target_visible=None,
     tchunk = max(1, int(chunk_elements) // per_target)
     for a in range(0, N, tchunk):
         b = min(N, a + tchunk)
-        tbox = _block_boxes(txy[a:b], nblk, block)  # (n, nblk, 4)
+        tbox = (_block_boxes(txy[a:b], nblk, block) if target_boxes is None
+                else target_boxes[a:b])  # (n, nblk, 4)
         contact_pairs(vxy_c, np.ascontiguousarray(txy[a:b]), np.ascontiguousarray(rad, float),
                       np.ascontiguousarray(vbox_g), np.ascontiguousarray(tbox), int(block),
                       np.ascontiguousarray(vis_arr[a:b] if use_vis else vis_arr), use_vis,

@@ -1,6 +1,7 @@
 """Compiled loops: numba's ``njit`` with its on-disk cache, wherever the package is installed.
 
-The compiled kernels (:mod:`.planning.sweep_kernel`, :mod:`.contact_kernel`) use
+The compiled kernels (:mod:`.planning.sweep_kernel`, :mod:`.contact_kernel`: the bulk
+detection check and the plan scorer's UAV sightings) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
 docs/planners.md, "Re-plan cost") and writes the machine code beside the source, in
 ``__pycache__``; every later process loads it.  numba falls back to a per-user folder when
@@ -72,6 +73,11 @@ def warm():
     xy = np.zeros((1, 3, 2))
     first_contacts(xy, xy, np.array([1.0]))
     first_contacts(xy, xy, np.array([1.0]), target_visible=np.ones((1, 3), bool))
+    from .planning.evaluate import EvalSet
+    from .planning.plus import PlanScorer
+    from wisar_msgs_py.types import Trajectory
+    PlanScorer(EvalSet(times, xy, np.ones((1, 3), bool)), 200.0).uav_times(
+        Trajectory(times, np.zeros((3, 2))), 1.0, 1.0, 0.5)
 
 
 if __name__ == '__main__':

@@ -140,12 +140,15 @@ class GridPlanner:
         leg1 = np.hypot(*(goal - self.centre(c)).T) / self.speed
         return t + leg0 + leg1
 
-    def path(self, start_xy, goal_xy, limit_s: float = np.inf, smooth: bool = True):
+    def path(self, start_xy, goal_xy, limit_s: float = np.inf, smooth: bool = True,
+             until_s: float = np.inf):
         """Fastest path from ``start_xy`` to ``goal_xy``: ``(xy (n, 2), dt_s (n,))`` with the
         travel time from the start to each vertex; both ends included.  With ``smooth`` the
         grid path is shortened by line-of-sight shortcuts that are free of obstacles and no
-        slower than the grid path they replace (:meth:`shortcut`).  Raises ``ValueError``
-        when the goal is unreachable."""
+        slower than the grid path they replace (:meth:`shortcut`).  With ``until_s``, a
+        caller that follows the path only that long gets it up to its first (smoothed)
+        vertex at or after ``until_s``: the same vertices as the whole path's up to there.
+        Raises ``ValueError`` when the goal is unreachable."""
         dist, pred, src = self.run(start_xy, limit_s)
         goal = np.asarray(goal_xy, float)
         g = self.nearest_free_cell(goal)
@@ -169,17 +172,22 @@ class GridPlanner:
         keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-9])
         xy, dt = xy[keep], dt[keep]
         if smooth and xy.shape[0] > 2:
-            xy, dt = self.shortcut(xy, dt)
+            xy, dt = self.shortcut(xy, dt, until_s)
+        elif until_s < np.inf:
+            k = int(np.searchsorted(dt, until_s, side='left'))
+            xy, dt = xy[:k + 1], dt[:k + 1]
         return xy, dt
 
-    def shortcut(self, xy, dt):
+    def shortcut(self, xy, dt, until_s: float = np.inf):
         """Greedy line-of-sight shortening of a timed path: from each kept vertex jump to the
         farthest later vertex whose straight leg is obstacle-free and takes no longer
-        (:func:`segment_time`) than the path it replaces."""
+        (:func:`segment_time`) than the path it replaces.  It stops at the first kept vertex
+        at or after ``until_s`` (each jump depends only on the vertex it leaves from, so
+        the vertices before are those of the whole shortening)."""
         n = xy.shape[0]
         out_xy, out_t = [xy[0]], [dt[0]]
         i = 0
-        while i < n - 1:
+        while i < n - 1 and out_t[-1] < until_s:
             js = np.arange(n - 1, i, -1)
             a = np.broadcast_to(xy[i], (js.size, 2))
             free = segments_free(self.terrain, a, xy[js], 0.25 * self.terrain.resolution_m)

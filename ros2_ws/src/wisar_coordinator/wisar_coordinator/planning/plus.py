@@ -385,15 +385,20 @@ class PlanScorer:
         self.w = np.ones(ev.n) if weights is None else np.asarray(weights, float)
         self.eta_factor = float(eta_factor)
         self.eta_extra_s = float(eta_extra_s)
+        self._tbox = None  # the samples' block boxes (coverage.target_boxes), when needed
 
     def uav_times(self, traj: Trajectory, radius_m: float, speed_mps: float,
-                  target_speed_max_mps: float) -> np.ndarray:
+                  target_speed_max_mps: float, *, compiled: bool = True) -> np.ndarray:
         """``(N,)`` first time (s) a UAV on ``traj`` sees each sample (``inf``: never).
 
         Exact swept-disk contacts (:func:`~wisar_coordinator.coverage.segment_contact`) of
         the UAV's own segments with the samples' linear motion, on the candidate pairs only:
         a contact inside the window of sample time ``T_k`` needs the UAV to pass within
-        ``r + (v + v_t) dt`` of the sample's position at ``T_k``."""
+        ``r + (v + v_t) dt`` of the sample's position at ``T_k``.  The pairs are tested in
+        a compiled loop (:func:`~wisar_coordinator.contact_kernel.first_sightings`) that
+        stops a sample at its first sighting; ``compiled=False`` tests every pair with
+        numpy and takes the minimum (the reference the tests compare it with)."""
+        from wisar_coordinator.contact_kernel import first_sightings
         from wisar_coordinator.coverage import segment_contact
 
         ev = self.ev
@@ -406,21 +411,35 @@ class PlanScorer:
         dt = float(np.max(np.diff(T))) if T.size > 1 else 0.0
         reach = float(radius_m) + (float(speed_mps) + float(target_speed_max_mps)) * dt + 1.0
         d2 = ((ev.xy[:, :, 0] - gx[None, :, 0]) ** 2 + (ev.xy[:, :, 1] - gx[None, :, 1]) ** 2)
-        ci, ck = np.nonzero(d2 <= reach * reach)
+        near = d2 <= reach * reach
+        # UAV segments overlapping [T_(k-1), T_(k+1)], for each sample time k.
+        ks = np.arange(T.size)
+        m0k = np.maximum(np.searchsorted(tt, T[np.maximum(ks - 1, 0)], side='right') - 1, 0)
+        m1k = np.minimum(np.searchsorted(tt, T[np.minimum(ks + 1, T.size - 1)], side='left'),
+                         tt.size - 1)
+        if compiled:
+            if T.size < 2 or not near.any():
+                return out
+            jv, wv = self._interval_of(tt)
+            first_sightings(np.ascontiguousarray(tt), np.ascontiguousarray(vxy), T,
+                            np.ascontiguousarray(ev.xy), near, m0k, m1k, jv, wv,
+                            np.ascontiguousarray(ev.visible), float(radius_m), dt, out)
+            return out
+        ci, ck = np.nonzero(near)
         if ci.size == 0:
             return out
-        # UAV segments overlapping [T_(k-1), T_(k+1)].
-        lo_t = T[np.maximum(ck - 1, 0)]
-        hi_t = T[np.minimum(ck + 1, T.size - 1)]
-        m0 = np.maximum(np.searchsorted(tt, lo_t, side='right') - 1, 0)
-        m1 = np.minimum(np.searchsorted(tt, hi_t, side='left'), tt.size - 1)
+        m0, m1 = m0k[ck], m1k[ck]
+        # Each (sample, segment) pair once: the candidates come sample by sample, in time
+        # order, so a sample's segment ranges [m0, m1) move forward; each range starts
+        # where the last one of the same sample ended, if that is later.
+        same = np.zeros(ci.size, bool)
+        same[1:] = ci[1:] == ci[:-1]
+        m0 = np.where(same, np.maximum(m0, np.concatenate([[0], m1[:-1]])), m0)
         cnt = np.maximum(m1 - m0, 0)
         ii = np.repeat(ci, cnt)
         mm = np.repeat(m0, cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
         if ii.size == 0:
             return out
-        key = np.unique(ii * tt.size + mm)
-        ii, mm = key // tt.size, key % tt.size
         s0, s1 = self._sample_at(ii, tt[mm]), self._sample_at(ii, tt[mm + 1])
         hit, frac = segment_contact(vxy[mm], vxy[mm + 1], s0, s1, float(radius_m))
         tc = tt[mm] + np.nan_to_num(frac) * (tt[mm + 1] - tt[mm])
@@ -434,12 +453,15 @@ class PlanScorer:
     def ugv_times(self, trajs, radii_m) -> np.ndarray:
         """``(N, V)`` first time (s) each UGV meets each sample (``inf``: never)."""
         from wisar_coordinator.coverage import detection_times, first_contacts, \
-            sample_trajectories
+            sample_trajectories, target_boxes
 
         if not trajs:
             return np.full((self.ev.n, 0), np.inf)
         vxy = sample_trajectories(trajs, self.ev.times)
-        k, frac = first_contacts(vxy, self.ev.xy, np.asarray(radii_m, float))
+        if self._tbox is None:  # the samples' boxes, built once for every call
+            self._tbox = target_boxes(self.ev.xy)
+        k, frac = first_contacts(vxy, self.ev.xy, np.asarray(radii_m, float),
+                                 target_boxes=self._tbox)
         return detection_times(k, frac, self.ev.times)
 
     def team_score(self, uav_t, ugv_t, ugv_trajs, ugv_speeds_mps) -> float:
@@ -467,10 +489,15 @@ class PlanScorer:
             found[i] |= ta + self.eta_factor * best + self.eta_extra_s <= self.t_end
         return found
 
-    def _sample_at(self, idx, t):
+    def _interval_of(self, t):
+        """The samples' time interval ``j`` of each time ``t`` and its weight (linear
+        interpolation between the positions at ``T_j`` and ``T_(j+1)``)."""
         T = self.ev.times
         j = np.clip(np.searchsorted(T, t, side='right') - 1, 0, T.size - 2)
-        w = np.clip((t - T[j]) / (T[j + 1] - T[j]), 0.0, 1.0)
+        return j, np.clip((t - T[j]) / (T[j + 1] - T[j]), 0.0, 1.0)
+
+    def _sample_at(self, idx, t):
+        j, w = self._interval_of(t)
         xy = self.ev.xy
         return xy[idx, j] * (1.0 - w)[:, None] + xy[idx, j + 1] * w[:, None]
 
@@ -578,6 +605,12 @@ def uav_centroid(traj: Trajectory, window_s: float):
     return goal
 
 
+#: :func:`pursue` searches the grid up to this many times the straight-line travel time to
+#: its goal, plus :data:`PURSUE_LIMIT_EXTRA_S`, before it searches the whole window.
+PURSUE_LIMIT_FACTOR = 1.5
+PURSUE_LIMIT_EXTRA_S = 30.0
+
+
 def pursue(terrain, start_xy, t0_s: float, t_end_s: float, speed_mps: float, goal, *,
            step_s: float = 20.0, grids=None) -> Trajectory:
     """A UGV's path from ``start_xy`` at ``t0_s`` that keeps heading for the moving point
@@ -607,8 +640,16 @@ def pursue(terrain, start_xy, t0_s: float, t_end_s: float, speed_mps: float, goa
         m = 1500.0
         box = (min(p[0], g[0]) - m, max(p[0], g[0]) + m, min(p[1], g[1]) - m,
                max(p[1], g[1]) + m)
+        planner = grids.grid(speed_mps, box)
+        # Dijkstra stops at a travel time that covers any path that is not a long detour
+        # (exact within it); only a goal beyond that needs the whole window searched.
+        near_s = PURSUE_LIMIT_FACTOR * float(np.hypot(*(g - p))) / speed_mps \
+            + PURSUE_LIMIT_EXTRA_S
         try:
-            xy, tt = grids.grid(speed_mps, box).path(p, g)
+            try:
+                xy, tt = planner.path(p, g, limit_s=near_s, until_s=dt)
+            except ValueError:
+                xy, tt = planner.path(p, g, until_s=dt)
         except ValueError:  # the goal is walled off: wait
             xy, tt = p[None], np.zeros(1)
         if tt.size < 2 or tt[-1] <= 1e-9:
@@ -741,18 +782,35 @@ def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max
     speed = {u.name: u.speed_mps for u in ugvs}
     radius = {u.name: u.radius_m for u in ugvs}
 
-    def score(trs):
-        tr = [trs[n] for n in names]
-        gt = scorer.ugv_times(tr, [radius[n] for n in names])
-        return scorer.team_score(t_u, gt, tr, [speed[n] for n in names])
+    base = scorer.ugv_times([trajectories[n] for n in names], [radius[n] for n in names])
+    col = {n: j for j, n in enumerate(names)}
+    goals = {n: uav_centroid(trajectories[n], o.closer_window_s) for n in uavs}
+    rides = {}  # (UGV, UAV, t_c) -> the UGV's ride closing on the UAV, and its contact times
 
-    best = (score(trajectories), None, trajectories)
+    def closing_ride(m, n, t_c):
+        """UGV ``m``'s ride with a tail from ``t_c`` on that follows UAV ``n``, and the
+        first time it meets each sample (each UGV's contacts are its own, so the same
+        closer of another option is not planned and checked again)."""
+        key = (m, n, t_c)
+        if key not in rides:
+            tail = pursue(terrain, trajectories[m].position_at(t_c), t_c, t_end, speed[m],
+                          goals[n], step_s=o.ugv_step_s, grids=grids)
+            head = trajectories[m]
+            keep = head.t < t_c - 1e-9
+            tr = Trajectory(np.concatenate([head.t[keep], tail.t]),
+                            np.concatenate([head.xy[keep], tail.xy]))
+            rides[key] = (tr, scorer.ugv_times([tr], [radius[m]])[:, 0])
+        return rides[key]
+
+    def score(trs, gt):
+        return scorer.team_score(t_u, gt, [trs[n] for n in names], [speed[n] for n in names])
+
+    best = (score(trajectories, base), None, trajectories)
     tried = [{'closing_s': 0.0, 'per_uav': 0, 'score': round(best[0], 4)}]
     for tc in o.closing_s:
         t_c = t_end - float(tc)
         if t_c <= scorer.ev.times[0]:
             continue
-        goals = {n: uav_centroid(trajectories[n], o.closer_window_s) for n in uavs}
         for k in o.closers_per_uav:
             if k * len(uavs) > len(names) or k <= 0:
                 continue
@@ -766,14 +824,10 @@ def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max
                          for m in free]
                     m = free.pop(int(np.argmin(d)))
                     chosen[m] = n
+            gt = base.copy()
             for m, n in chosen.items():
-                tail = pursue(terrain, trajectories[m].position_at(t_c), t_c, t_end,
-                              speed[m], goals[n], step_s=o.ugv_step_s, grids=grids)
-                head = trajectories[m]
-                keep = head.t < t_c - 1e-9
-                trs[m] = Trajectory(np.concatenate([head.t[keep], tail.t]),
-                                    np.concatenate([head.xy[keep], tail.xy]))
-            sc = score(trs)
+                trs[m], gt[:, col[m]] = closing_ride(m, n, t_c)
+            sc = score(trs, gt)
             tried.append({'closing_s': float(tc), 'per_uav': int(k), 'score': round(sc, 4)})
             if sc > best[0]:
                 best = (sc, {'closing_s': float(tc), 'per_uav': int(k),
