@@ -58,7 +58,7 @@ function tRange() {
 }
 function loadTerrain(r) {
   const img = new Image();
-  img.onload = () => { S.terrainImg = img; S.terrain = r; S.dirty = true; };
+  img.onload = () => { S.terrainImg = img; S.terrain = r; invalidate(); };
   img.src = r.url;
 }
 
@@ -79,7 +79,7 @@ function setVehicles(names) {
   const order = new Map(names.map((n, i) => [n, i]));
   [...ul.children].sort((a, b) => (order.get(a.dataset.vehicle) ?? 1e9) - (order.get(b.dataset.vehicle) ?? 1e9))
     .forEach((li) => ul.appendChild(li));
-  S.dirty = true;
+  invalidate();
 }
 function interceptStart(v, T) {
   let t0 = -Infinity;
@@ -346,7 +346,16 @@ function updateClock(T) {
   $('live').setAttribute('aria-pressed', S.follow ? 'true' : 'false');
   $('live').hidden = S.mode !== 'live';
 }
+// A frame is drawn only when something changed (invalidate) or while playing: an idle page
+// asks the browser for no frames at all (a loop of animation frames costs a headless
+// Chromium a core's worth of compositing at 60 frames a second).
+let framePending = false;
+function invalidate() {
+  S.dirty = true;
+  if (!framePending) { framePending = true; requestAnimationFrame(frame); }
+}
 function frame(now) {
+  framePending = false;
   if (S.playing) {
     const r = tRange();
     if (r && S.lastFrame != null) {
@@ -363,23 +372,25 @@ function frame(now) {
     else { size(); draw(0); }
     updateClock(T);
   }
-  requestAnimationFrame(frame);
+  if (S.playing) S.dirty = true;
+  if (S.dirty && !framePending) { framePending = true; requestAnimationFrame(frame); }
 }
 
 $('timeline').addEventListener('input', (ev) => {
   const r = tRange(); if (!r) return;
   S.T = parseFloat(ev.target.value);
   S.follow = S.mode === 'live' && S.T >= r[1];
-  S.dirty = true;
+  invalidate();
 });
-$('live').addEventListener('click', () => { S.follow = true; S.playing = false; S.dirty = true; });
+$('live').addEventListener('click', () => { S.follow = true; S.playing = false; invalidate(); });
 $('play').addEventListener('click', () => {
   const r = tRange(); if (!r) return;
   if (S.playing) { S.playing = false; $('play').innerHTML = '&#9654;'; return; }
   if (S.follow || S.T == null || S.T >= r[1]) S.T = r[0];  // from the start
   S.follow = false; S.playing = true; S.lastFrame = null; $('play').innerHTML = '&#10074;&#10074;';
+  invalidate();
 });
-$('fit').addEventListener('click', () => { S.userView = false; S.dirty = true; });
+$('fit').addEventListener('click', () => { S.userView = false; invalidate(); });
 
 // ------------------------------------------------------------------ pan and zoom
 let drag = null;
@@ -393,7 +404,7 @@ canvas.addEventListener('mousemove', (e) => {
   if (drag) {
     S.view.cx = drag.cx - (e.clientX - drag.x) / S.view.s;
     S.view.cy = drag.cy + (e.clientY - drag.y) / S.view.s;
-    S.userView = true; S.dirty = true;
+    S.userView = true; invalidate();
   }
 });
 canvas.addEventListener('wheel', (e) => {
@@ -404,10 +415,10 @@ canvas.addEventListener('wheel', (e) => {
   S.view.s *= Math.exp(-e.deltaY * 0.0015);
   const [x2, y2] = toWorld(X, Y);
   S.view.cx += x - x2; S.view.cy += y - y2;
-  S.userView = true; S.dirty = true;
+  S.userView = true; invalidate();
 }, { passive: false });
-canvas.addEventListener('dblclick', () => { S.userView = false; S.dirty = true; });
-window.addEventListener('resize', () => { S.dirty = true; });
+canvas.addEventListener('dblclick', () => { S.userView = false; invalidate(); });
+window.addEventListener('resize', () => { invalidate(); });
 
 // ------------------------------------------------------------------ connection
 function setStatus(kind, textContent) { const s = $('status'); s.dataset.status = kind; s.textContent = textContent; }
@@ -429,6 +440,7 @@ function connect() {
       $('title').textContent = m.meta.title || '';
       document.title = `WiSAR map: ${m.meta.title || ''}`;
       setVehicles(m.meta.vehicles || []);
+      invalidate();
       if (S.mode === 'bag') { S.follow = false; setStatus('recording', 'recording'); }
       else setStatus('live', 'live');
     } else if (m.type === 'records') {
@@ -437,7 +449,7 @@ function connect() {
         S.T = isFinite(START_T) ? START_T : S.clocks[0].t;
         S.follow = false;
       }
-      S.dirty = true;
+      invalidate();
     } else if (m.type === 'bye') {
       ended = true; setStatus('ended', `ended: ${m.reason}`);
     }
@@ -445,4 +457,4 @@ function connect() {
   ws.onclose = () => { if (!ended) { setStatus('disconnected', 'disconnected'); setTimeout(connect, 2000); } };
 }
 connect();
-requestAnimationFrame(frame);
+invalidate();
