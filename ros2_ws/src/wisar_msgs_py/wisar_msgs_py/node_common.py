@@ -58,6 +58,60 @@ STALL_S = 1.0
 #: readers to acknowledge what it published last (the world exits right after its last
 #: step).  A node stopped by a signal does not wait: its readers may be gone.
 ACK_WAIT_S = 1.0
+#: Wall seconds the middleware's part of a node's teardown (destroying its entities, the
+#: context's shutdown) may take once the node's own work is done; past that the process
+#: exits (status 0, with a line on stderr) instead of waiting for the supervisor's SIGKILL.
+#: Fast DDS has been seen to block there for good (once in about ten fault-test runs, a
+#: vehicle killed after printing its last line); a normal teardown takes a few tenths.
+TEARDOWN_S = 1.5
+
+
+class _Teardown:
+    """The teardown deadline of a node process (see :data:`TEARDOWN_S`), armed only while
+    :func:`run_nodes` tears its nodes down: :meth:`allow` pushes it out; a daemon thread,
+    started by the first call, ends the process with the run's status when it passes;
+    :meth:`finish` disarms it."""
+
+    def __init__(self):
+        self.active = False
+        self.deadline = None
+        self.label, self.status = '', 0
+        self._lock = threading.Lock()
+
+    def begin(self, label: str, status: int) -> None:
+        self.label, self.status, self.active = label, int(status), True
+
+    def allow(self, seconds: float) -> None:
+        with self._lock:
+            if not self.active:
+                return
+            end = time.monotonic() + float(seconds)
+            first = self.deadline is None
+            self.deadline = end if first else max(self.deadline, end)
+        if first:
+            threading.Thread(target=self._watch, name='teardown-watchdog', daemon=True).start()
+
+    def finish(self) -> None:
+        with self._lock:
+            self.active, self.deadline = False, None
+
+    def _watch(self) -> None:
+        import os
+        while True:
+            with self._lock:
+                if not self.active or self.deadline is None:
+                    return
+                left = self.deadline - time.monotonic()
+            if left <= 0:
+                break
+            time.sleep(min(left, 0.05))
+        print(f'{self.label}: the middleware did not finish its shutdown within '
+              f'{TEARDOWN_S:g} s of the node\'s own; exiting', file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(self.status)
+
+
+TEARDOWN = _Teardown()
 
 
 class TeamNode(Node):
@@ -166,9 +220,11 @@ class TeamNode(Node):
         if self._hb_thread.is_alive() and self._hb_thread is not threading.current_thread():
             self._hb_thread.join(timeout=2.0)
         if self.context.ok():  # ending by itself, not stopped by a signal
+            TEARDOWN.allow(ACK_WAIT_S + TEARDOWN_S)
             self.wait_for_acks(ACK_WAIT_S)
         print(f'[{self.hb_name}] published: {json.dumps(self.published, sort_keys=True)}',
               file=sys.stderr, flush=True)
+        TEARDOWN.allow(TEARDOWN_S)  # what is left is the middleware's
         return super().destroy_node()
 
     def wait_for_acks(self, timeout_s: float) -> bool:
@@ -520,6 +576,7 @@ def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) ->
     rclpy.init(args=args)
     nodes: list = []
     executor = None
+    status = 0
     try:
         for make in makers:
             nodes.append(make())
@@ -532,18 +589,24 @@ def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) ->
         pass
     except (ScenarioError, ValueError) as exc:
         if executor is not None:  # raised while running, not a bad parameter or scenario
-            return _report_failure(label, exc)
-        print(f'{label}: {exc}', file=sys.stderr)
-        return 2
+            status = _report_failure(label, exc)
+        else:
+            print(f'{label}: {exc}', file=sys.stderr)
+            status = 2
     except Exception as exc:  # noqa: BLE001 - the node's last word, then exit 1
-        return _report_failure(label, exc)
+        status = _report_failure(label, exc)
     finally:
-        for node in reversed(nodes):
+        TEARDOWN.begin(label, status)
+        try:
+            for node in reversed(nodes):
+                if executor is not None:
+                    executor.remove_node(node)
+                node.destroy_node()
+            TEARDOWN.allow(TEARDOWN_S + 1.0)  # the executor's shutdown waits up to 1 s
             if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown()
-    return 0
+                executor.shutdown(timeout_sec=1.0)
+            rclpy.try_shutdown()
+        finally:
+            TEARDOWN.finish()
+    return status
 
