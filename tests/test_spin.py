@@ -125,3 +125,121 @@ def test_the_teardown_watchdog_is_idle_outside_a_node_process():
     t.finish()
     t.allow(0.01)
     assert t.deadline is None
+
+
+# --- SIGINT: raised in our code, never inside rclpy's --------------------------------------
+
+def _frame_called_back_by_rclpy(wrap=None):
+    """The frame a callback sees as its caller when rclpy's own code calls it (a done
+    Future without an executor runs its done callbacks itself); ``wrap`` puts a standard
+    library function (functools.singledispatch's dispatcher) between the two."""
+    import sys
+
+    from rclpy.task import Future
+    seen = []
+
+    def callback(_future):
+        seen.append(sys._getframe().f_back)
+
+    fut = Future()
+    fut.set_result(None)
+    fut.add_done_callback(wrap(callback) if wrap else callback)
+    return seen[0]
+
+
+def _interrupts(frame) -> bool:
+    """Whether the node processes' SIGINT handler raises KeyboardInterrupt at ``frame``."""
+    import signal
+
+    from wisar_msgs_py.node_common import _on_sigint
+    try:
+        _on_sigint(signal.SIGINT, frame)
+    except KeyboardInterrupt:
+        return True
+    return False
+
+
+def test_sigint_raises_in_our_code():
+    """Where our code runs (a long re-plan, directly or through the standard library), a
+    SIGINT interrupts it, as Python's default handler does."""
+    import functools
+    import sys
+
+    assert _interrupts(sys._getframe())
+    assert _interrupts(functools.singledispatch(lambda _x: sys._getframe().f_back)(0))
+
+
+def test_sigint_does_not_raise_inside_rclpy():
+    """Inside rclpy's code (and the standard library it calls) the handler returns: rclpy's
+    own handler has shut the context down, and an exception there could leave one of its
+    objects half built."""
+    import functools
+
+    assert not _interrupts(_frame_called_back_by_rclpy())
+    assert not _interrupts(_frame_called_back_by_rclpy(functools.singledispatch))
+
+
+def test_sigint_does_not_raise_during_the_teardown():
+    import sys
+
+    from wisar_msgs_py.node_common import TEARDOWN
+    TEARDOWN.begin('x', 0)
+    try:
+        assert not _interrupts(sys._getframe())
+    finally:
+        TEARDOWN.finish()
+    assert _interrupts(sys._getframe())
+
+
+_INTERRUPTED = r'''
+import signal, sys, time
+import rclpy
+from wisar_msgs_py import node_common as NC
+
+def make():
+    node = rclpy.create_node('sigint_probe', start_parameter_services=False)
+
+    def work():
+        if sys.argv[1] == 'busy':
+            print('computing', flush=True)
+            try:
+                while True:  # a long computation of ours
+                    sum(range(1000))
+            except KeyboardInterrupt:
+                print('interrupted', flush=True)
+                raise
+        print('spinning with', signal.getsignal(signal.SIGINT).__name__, flush=True)
+        timer.cancel()
+
+    timer = node.create_timer(0.05, work)
+    return node
+sys.exit(NC.run_nodes([make], 'probe'))
+'''
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('case', ['busy', 'idle'])
+def test_a_node_process_stopped_by_sigint_ends_cleanly(case, tmp_path, ros_env):
+    """A SIGINT stops a node process with status 0 and no traceback: a long computation of
+    ours is interrupted at once; an idle executor ends when rclpy shuts its context down."""
+    import signal
+    import subprocess
+    import sys
+
+    script = tmp_path / 'probe.py'
+    script.write_text(_INTERRUPTED)
+    proc = subprocess.Popen([sys.executable, str(script), case], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env=ros_env)
+    try:
+        first = proc.stdout.readline().strip()
+        assert first == ('computing' if case == 'busy' else 'spinning with _on_sigint')
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'ignored' not in err, err
+    assert ('interrupted' in out) == (case == 'busy')

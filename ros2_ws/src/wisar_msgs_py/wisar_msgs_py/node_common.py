@@ -29,7 +29,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import signal
 import sys
+import sysconfig
 import threading
 import time
 
@@ -112,6 +115,44 @@ class _Teardown:
 
 
 TEARDOWN = _Teardown()
+
+_RCLPY_DIR = os.path.dirname(os.path.abspath(rclpy.__file__)) + os.sep
+_STDLIB_DIR = os.path.abspath(sysconfig.get_paths()['stdlib']) + os.sep
+
+
+def _inside_rclpy(frame) -> bool:
+    """Whether ``frame`` runs rclpy's own code: the first frame outwards that is not the
+    standard library's (which rclpy calls, e.g. ``inspect`` while it builds a task) is one
+    of rclpy's files."""
+    while frame is not None:
+        name = os.path.abspath(frame.f_code.co_filename)
+        if name.startswith(_RCLPY_DIR):
+            return True
+        if not name.startswith(_STDLIB_DIR):
+            return False
+        frame = frame.f_back
+    return False
+
+
+def _on_sigint(signum, frame):
+    """Python's SIGINT handler in a node process (see :func:`install_interrupt_handler`)."""
+    if TEARDOWN.active or _inside_rclpy(frame):
+        return
+    raise KeyboardInterrupt
+
+
+def install_interrupt_handler() -> None:
+    """Install the node processes' Python-level SIGINT handler; call it before
+    ``rclpy.init``, whose own handler then chains to it.
+
+    rclpy's handler shuts the context down, which wakes the executor and ends the spin
+    (``ExternalShutdownException``).  Python's default handler also raises
+    ``KeyboardInterrupt`` wherever the main thread is at that moment; inside rclpy's own code
+    that can leave an object half built (a ``Task`` without ``_exception``, whose finaliser
+    then prints a traceback at exit).  This one raises only outside rclpy, so that a long
+    computation of ours (a re-plan) is still interrupted at once, and not at all once the
+    teardown has begun (that has its own deadline, :data:`TEARDOWN_S`)."""
+    signal.signal(signal.SIGINT, _on_sigint)
 
 
 class TeamNode(Node):
@@ -573,6 +614,7 @@ def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) ->
     one ``SingleThreadedExecutor`` and are destroyed at the end, the ones already built too
     when a later one fails.  ``until_finished``: until every node's ``finished`` is done."""
     from rclpy.executors import SingleThreadedExecutor
+    install_interrupt_handler()
     rclpy.init(args=args)
     nodes: list = []
     executor = None

@@ -217,6 +217,7 @@ def _serve_live(args, argv) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from wisar_msgs_py.node_common import install_interrupt_handler
     from wisar_sim.web.bridge import BridgeNode
     from wisar_sim.web.state import MapState
 
@@ -260,6 +261,7 @@ def _serve_live(args, argv) -> int:
     if failure:
         print(f'{PROG}: {failure[0]}', file=sys.stderr)
         return 2
+    install_interrupt_handler()
     rclpy.init(args=argv)
     node = None
     try:
