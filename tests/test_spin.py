@@ -41,6 +41,11 @@ class _Executor:
             _take_subscription()
         elif step == 'bug':
             _callback()
+        elif step == 'shutdown':  # a signal shuts the context down while it turns
+            self.context.up = False
+            raise RuntimeError('failed to initialize wait set: the given context is not '
+                               'valid, either rcl_init() was not called or rcl_shutdown() '
+                               'was called.')
 
 
 def test_a_message_rclpy_cannot_take_is_dropped_with_one_throttled_warning(capsys):
@@ -56,6 +61,12 @@ def test_any_other_exception_ends_the_spin():
     ex = _Executor(['ok', 'bug', 'ok'])
     with pytest.raises(RuntimeError, match='a bug in a callback'):
         spin_robustly(ex)
+    assert ex.turns == 2
+
+
+def test_a_context_shut_down_while_the_executor_turns_ends_the_spin_quietly():
+    ex = _Executor(['ok', 'shutdown', 'ok', 'ok'])
+    assert spin_robustly(ex) == 0
     assert ex.turns == 2
 
 

@@ -576,13 +576,17 @@ def spin_robustly(executor, until=None, label: str = '') -> int:
     malformed messages of the fault tests: ``RuntimeError: Unable to convert call argument
     '0' to Python object`` from ``take_message``; rclpy#848 is of that kind).  Such a
     message is dropped, with a throttled warning on stderr, as our own checks drop a
-    malformed one; any other exception ends the spin as usual.  Returns how many were
-    dropped."""
+    malformed one.  A ``RuntimeError`` once the context is shut down ends the spin quietly
+    (a signal shut it down while the executor turned, after its check of the context: rclpy
+    then fails to build its wait set, ``RCLError: ... the given context is not valid``);
+    any other exception ends the spin as usual.  Returns how many were dropped."""
     dropped, last_warn, since = 0, -1e9, 0
     while executor.context.ok() and (until is None or not until()):
         try:
             executor.spin_once(timeout_sec=0.5 if until is not None else None)
         except RuntimeError as exc:
+            if not executor.context.ok():
+                break  # shut down (a signal) while it turned: rclpy's wait set then fails
             if not _failed_take(exc):
                 raise
             dropped += 1

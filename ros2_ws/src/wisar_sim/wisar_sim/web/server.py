@@ -215,9 +215,9 @@ def _serve_bag(args) -> int:
 
 def _serve_live(args, argv) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from wisar_msgs_py.node_common import install_interrupt_handler
+    from wisar_msgs_py.node_common import install_interrupt_handler, spin_robustly
     from wisar_sim.web.bridge import BridgeNode
     from wisar_sim.web.state import MapState
 
@@ -267,7 +267,9 @@ def _serve_live(args, argv) -> int:
     try:
         node = BridgeNode(state, vehicles=vehicles)
         print(f'{PROG}: map at {server.url} (Ctrl-C to stop)', flush=True)
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spin_robustly(executor, None, PROG)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
