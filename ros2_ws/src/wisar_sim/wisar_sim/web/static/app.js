@@ -22,7 +22,7 @@ const S = {
 
 const $ = (id) => document.getElementById(id);
 const canvas = $('map');
-const ctx = canvas.getContext('2d');
+let ctx = canvas.getContext('2d');  // the drawing helpers' target (see background())
 
 // ------------------------------------------------------------------ records
 function pushSorted(arr, r) {
@@ -133,11 +133,15 @@ function updateEvents(T) {
 }
 
 // ------------------------------------------------------------------ view
+// the canvas's size in CSS pixels, read from the DOM once a frame (by size()), not once a
+// point: a layout read per point cost the page more than all its drawing
+let viewW = 0, viewH = 0;
 function size() {
   const r = canvas.getBoundingClientRect(), d = window.devicePixelRatio || 1;
   if (canvas.width !== Math.round(r.width * d) || canvas.height !== Math.round(r.height * d)) {
     canvas.width = Math.round(r.width * d); canvas.height = Math.round(r.height * d); S.dirty = true;
   }
+  viewW = r.width; viewH = r.height;
   return [r.width, r.height, d];
 }
 function fitBox(T) {
@@ -159,12 +163,10 @@ function fit(T) {
   S.view = { cx: b.cx, cy: b.cy, s: Math.min(w, h) / (2 * b.half) };
 }
 function toScreen(x, y) {
-  const [w, h] = [canvas.clientWidth, canvas.clientHeight];
-  return [w / 2 + (x - S.view.cx) * S.view.s, h / 2 - (y - S.view.cy) * S.view.s];
+  return [viewW / 2 + (x - S.view.cx) * S.view.s, viewH / 2 - (y - S.view.cy) * S.view.s];
 }
 function toWorld(X, Y) {
-  const [w, h] = [canvas.clientWidth, canvas.clientHeight];
-  return [S.view.cx + (X - w / 2) / S.view.s, S.view.cy - (Y - h / 2) / S.view.s];
+  return [S.view.cx + (X - viewW / 2) / S.view.s, S.view.cy - (Y - viewH / 2) / S.view.s];
 }
 
 // ------------------------------------------------------------------ drawing
@@ -212,49 +214,66 @@ function vehicleIcon(v, p, mode, lost) {
   text(p.x, p.y, label(v), uav ? '#0b5d28' : '#124a75');
 }
 
+// the background (the terrain and the current curves), drawn into a layer of its own only
+// when the view, the terrain or the curves change: a frame copies it and draws the vehicles
 let layer = null, layerKey = '';
-function terrainLayer(w, h, d) {
-  const key = [S.view.cx, S.view.cy, S.view.s, w, h, d, S.terrain.url].join();
+function background(w, h, d, T) {
+  const ci = at(S.curves, T);
+  const key = [S.view.cx, S.view.cy, S.view.s, w, h, d, S.terrainImg && S.terrain ? S.terrain.url : '', ci].join();
   if (key === layerKey) return layer;
   layer = layer || document.createElement('canvas');
   layer.width = Math.round(w * d); layer.height = Math.round(h * d);
-  const c = layer.getContext('2d');
-  c.setTransform(d, 0, 0, d, 0, 0);
-  const [x0, x1, y0, y1] = S.terrain.extent;
-  const [X0, Y0] = toScreen(x0, y1), [X1, Y1] = toScreen(x1, y0);
-  c.imageSmoothingEnabled = S.view.s < 0.2;
-  c.drawImage(S.terrainImg, X0, Y0, X1 - X0, Y1 - Y0);
+  const main = ctx;
+  ctx = layer.getContext('2d');
+  try {
+    ctx.setTransform(d, 0, 0, d, 0, 0);
+    ctx.fillStyle = '#f4f4f0'; ctx.fillRect(0, 0, w, h);
+    if (S.terrainImg && S.terrain) {
+      const [x0, x1, y0, y1] = S.terrain.extent;
+      const [X0, Y0] = toScreen(x0, y1), [X1, Y1] = toScreen(x1, y0);
+      ctx.imageSmoothingEnabled = S.view.s < 0.2;
+      ctx.drawImage(S.terrainImg, X0, Y0, X1 - X0, Y1 - Y0);
+      ctx.imageSmoothingEnabled = true;
+    }
+    if (ci >= 0) curves(S.curves[ci]);
+  } finally {
+    ctx = main;
+  }
   layerKey = key;
   return layer;
 }
+// iso-probability curves, each with its label; the 0 % one (a point) is the LKP
+function curves(c) {
+  for (const ln of c.lines) {
+    if (ln.lkp) {
+      const p = ln.pts[0]; if (!p) continue;
+      const [X, Y] = toScreen(p[0], p[1]);
+      ctx.beginPath(); ctx.moveTo(X - 6, Y - 6); ctx.lineTo(X + 6, Y + 6); ctx.moveTo(X + 6, Y - 6); ctx.lineTo(X - 6, Y + 6);
+      ctx.strokeStyle = '#000'; ctx.lineWidth = 2; ctx.stroke(); text(p[0], p[1], 'LKP', '#000');
+      continue;
+    }
+    poly(ln.pts, ln.colour, ln.label === '100%' ? 1.8 : 1.1);
+    let top = ln.pts[0]; for (const p of ln.pts) if (p[1] > top[1]) top = p;
+    text(top[0], top[1], ln.label, ln.colour, -10, -4, '10px system-ui, sans-serif');
+  }
+}
+
+// set a data- attribute, or a text, only when it changes (a write, even of the same value,
+// is a DOM mutation)
+function setData(el, key, value) { if (el.dataset[key] !== value) el.dataset[key] = value; }
+function setText(el, value) { if (el.textContent !== value) el.textContent = value; }
 
 function draw(T) {
   const [w, h, d] = size();
   ctx.setTransform(d, 0, 0, d, 0, 0);
-  ctx.fillStyle = '#f4f4f0'; ctx.fillRect(0, 0, w, h);
   if (!S.view || !S.userView) fit(T);
-  if (!S.view) return;
-  // terrain: scaled into a layer of its own only when the view changes
-  if (S.terrainImg && S.terrain) ctx.drawImage(terrainLayer(w, h, d), 0, 0, w, h);
-  // iso-probability curves (how many are drawn, and whether the terrain is, are kept on
-  // the canvas element for scripts and tests: data-curves, data-terrain)
+  if (!S.view) { ctx.fillStyle = '#f4f4f0'; ctx.fillRect(0, 0, w, h); return; }
+  ctx.drawImage(background(w, h, d, T), 0, 0, w, h);
+  // how many curves are drawn, and whether the terrain is, are kept on the canvas element
+  // for scripts and tests: data-curves, data-terrain
   const c = latest(S.curves, T);
-  canvas.dataset.curves = c ? c.lines.filter((ln) => !ln.lkp).length : 0;
-  canvas.dataset.terrain = S.terrainImg ? 'shown' : 'none';
-  if (c) {
-    for (const ln of c.lines) {
-      if (ln.lkp) {  // the 0 % curve: the LKP
-        const p = ln.pts[0]; if (!p) continue;
-        const [X, Y] = toScreen(p[0], p[1]);
-        ctx.beginPath(); ctx.moveTo(X - 6, Y - 6); ctx.lineTo(X + 6, Y + 6); ctx.moveTo(X + 6, Y - 6); ctx.lineTo(X - 6, Y + 6);
-        ctx.strokeStyle = '#000'; ctx.lineWidth = 2; ctx.stroke(); text(p[0], p[1], 'LKP', '#000');
-        continue;
-      }
-      poly(ln.pts, ln.colour, ln.label === '100%' ? 1.8 : 1.1);
-      let top = ln.pts[0]; for (const p of ln.pts) if (p[1] > top[1]) top = p;
-      text(top[0], top[1], ln.label, ln.colour, -10, -4, '10px system-ui, sans-serif');
-    }
-  }
+  setData(canvas, 'curves', String(c ? c.lines.filter((ln) => !ln.lkp).length : 0));
+  setData(canvas, 'terrain', S.terrainImg ? 'shown' : 'none');
   // ground truth
   const tg = latest(S.targets, T), nTrue = S.meta.n_true == null ? 1 : S.meta.n_true;
   if (tg) tg.pts.forEach((p, j) => {
@@ -335,16 +354,17 @@ function currentT() {
 }
 function updateClock(T) {
   const r = tRange();
-  $('sim-time').textContent = T == null ? '' : `${Math.round(T)} s`;
-  $('sim-elapsed').textContent = T == null || !r ? '' : `(${Math.round(T - r[0])} s into the search)`;
+  setText($('sim-time'), T == null ? '' : `${Math.round(T)} s`);
+  setText($('sim-elapsed'), T == null || !r ? '' : `(${Math.round(T - r[0])} s into the search)`);
   const tl = $('timeline');
   if (r) {
     tl.min = r[0]; tl.max = r[1];
     if (document.activeElement !== tl || S.follow) tl.value = T;
-    $('timeline-label').textContent = `${Math.round(r[0])} – ${Math.round(r[1])} s`;
+    setText($('timeline-label'), `${Math.round(r[0])} – ${Math.round(r[1])} s`);
   }
-  $('live').setAttribute('aria-pressed', S.follow ? 'true' : 'false');
-  $('live').hidden = S.mode !== 'live';
+  const pressed = S.follow ? 'true' : 'false';
+  if ($('live').getAttribute('aria-pressed') !== pressed) $('live').setAttribute('aria-pressed', pressed);
+  if ($('live').hidden !== (S.mode !== 'live')) $('live').hidden = S.mode !== 'live';
 }
 // A frame is drawn only when something changed (invalidate) or while playing: an idle page
 // asks the browser for no frames at all (a loop of animation frames costs a headless
