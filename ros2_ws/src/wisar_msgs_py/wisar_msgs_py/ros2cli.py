@@ -40,8 +40,10 @@ import yaml
 
 DEFAULT_TRUNCATE_LENGTH = 128
 #: How long ``topic echo`` / ``topic info`` / ``topic hz`` wait at most for the topic to show up
-#: (they go on as soon as it does).  On a busy machine Fast DDS discovery can take seconds.
-DEFAULT_DISCOVERY_WAIT_S = 3.0
+#: (they go on as soon as it does).  On a busy machine Fast DDS discovery can take seconds: a
+#: monitor started in the middle of a lockstep run on two cores has been seen to need more
+#: than 3.  Only a topic that does not exist costs the whole wait.
+DEFAULT_DISCOVERY_WAIT_S = 10.0
 #: How long ``topic list`` / ``node list`` listen to discovery before printing.
 DEFAULT_LIST_SPIN_S = 2.0
 #: ``topic hz`` default window, in messages (as ros2cli).
