@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_record import ARGS, CHROMIUM, free_port  # noqa: E402
 from bench_team import ROOT  # noqa: E402
 
-TURN_S = 0.2  # the live map's push period
+from wisar_sim.web.server import PUSH_PERIOD_S as TURN_S  # noqa: E402 - a redraw per push
 
 
 def chromium_cpu_s() -> float:
@@ -94,9 +94,9 @@ def main(argv=None) -> int:
     finally:
         server.terminate()
         server.wait(timeout=10)
-    print(f'median: {statistics.median(per_frame):.1f} ms of CPU per redraw '
-          f'({1000.0 / (TURN_S * 1000):.0f} redraws a second: '
-          f'{statistics.median(per_frame) / (TURN_S * 1000) * 100:.1f} % of a core)')
+    ms = statistics.median(per_frame)
+    print(f'median: {ms:.1f} ms of CPU per redraw ({1 / TURN_S:.0f} redraws a second: '
+          f'{ms / (TURN_S * 1000) * 100:.1f} % of a core)')
     return 0
 
 

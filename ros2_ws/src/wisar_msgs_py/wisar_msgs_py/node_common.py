@@ -99,7 +99,6 @@ class _Teardown:
             self.active, self.deadline = False, None
 
     def _watch(self) -> None:
-        import os
         while True:
             with self._lock:
                 if not self.active or self.deadline is None:

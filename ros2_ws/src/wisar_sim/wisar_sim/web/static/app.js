@@ -362,9 +362,9 @@ function updateClock(T) {
     if (document.activeElement !== tl || S.follow) tl.value = T;
     setText($('timeline-label'), `${Math.round(r[0])} – ${Math.round(r[1])} s`);
   }
-  const pressed = S.follow ? 'true' : 'false';
-  if ($('live').getAttribute('aria-pressed') !== pressed) $('live').setAttribute('aria-pressed', pressed);
-  if ($('live').hidden !== (S.mode !== 'live')) $('live').hidden = S.mode !== 'live';
+  const live = $('live'), pressed = S.follow ? 'true' : 'false', hidden = S.mode !== 'live';
+  if (live.getAttribute('aria-pressed') !== pressed) live.setAttribute('aria-pressed', pressed);
+  if (live.hidden !== hidden) live.hidden = hidden;
 }
 // A frame is drawn only when something changed (invalidate) or while playing: an idle page
 // asks the browser for no frames at all (a loop of animation frames costs a headless
