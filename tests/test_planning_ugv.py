@@ -145,6 +145,87 @@ def test_grid_shortest_path_is_dijkstra():
             assert pt[-1] >= min(until, full_dt[-1])
 
 
+def _rough_terrain(seed=7, n=60, res=25.0):
+    """Hills, woods and scattered walls on an ``n`` x ``n`` grid of ``res`` m cells."""
+    rng = np.random.default_rng(seed)
+    from scipy.ndimage import gaussian_filter
+    z = 400.0 * gaussian_filter(rng.normal(size=(n, n)), 4.0)
+    trees = gaussian_filter(rng.normal(size=(n, n)), 2.0) > 0.15
+    obs = gaussian_filter(rng.normal(size=(n, n)), 1.5) > 0.22
+    half = n * res / 2
+    return Terrain((-half, -half), res, z, trees, obs)
+
+
+def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
+    ter = _rough_terrain()
+    assert ter.has_obstacles and not ter.is_flat
+    g = GridPlanner(ter, 3.0, ter.extent)
+    rng = np.random.default_rng(3)
+    free = np.flatnonzero(~g.blocked.reshape(-1))
+    w = g.graph.tocsr()
+    fewer = 0
+    for _ in range(25):
+        a, b = g.centre(rng.choice(free, 2, replace=False))
+        dist, _, src = g.run(a)
+        goal = g.nearest_free_cell(b)
+        t_a, pred_a, src_a = g.run_to(a, goal)
+        assert src_a == src
+        if not np.isfinite(dist[goal]):  # walled off: A* finds nothing either
+            assert not np.isfinite(t_a[goal])
+            continue
+        # the goal's travel time is Dijkstra's, and so is every settled cell's on the way
+        assert t_a[goal] == pytest.approx(dist[goal], rel=1e-12)
+        chain = [goal]
+        while chain[-1] != src:
+            chain.append(int(pred_a[chain[-1]]))
+        chain = chain[::-1]
+        assert_allclose(t_a[chain], dist[chain], rtol=1e-12)
+        legs = [w[u, v] for u, v in zip(chain[:-1], chain[1:])]
+        assert sum(legs) == pytest.approx(t_a[goal], rel=1e-12)
+        fewer += np.isfinite(t_a).sum() < np.isfinite(dist).sum()
+        # a limit below the goal's time finds nothing; one at it finds the same time
+        assert not np.isfinite(g.run_to(a, goal, 0.99 * dist[goal])[0][goal])
+        assert g.run_to(a, goal, 1.01 * dist[goal])[0][goal] == pytest.approx(dist[goal])
+        # the path is as fast as Dijkstra's, raw and smoothed
+        for smooth in (False, True):
+            _, t_d = g.path(a, b, smooth=smooth)
+            _, t_g = g.path(a, b, smooth=smooth, goal_directed=True)
+            if not smooth:
+                assert t_g[-1] == pytest.approx(t_d[-1], rel=1e-9)
+            else:
+                assert t_g[-1] <= g.path(a, b, smooth=False, goal_directed=True)[1][-1]
+    assert fewer >= 20  # it searched fewer cells than Dijkstra nearly every time
+
+
+def test_shortcut_tested_in_batches_is_the_shortcut_of_all_candidates(monkeypatch):
+    """Testing a jump's candidates from the farthest in batches, stopping at the first that
+    passes, gives the vertices and times of testing them all at once."""
+    import wisar_coordinator.planning.gridpath as gp
+    ter = _rough_terrain(seed=11)
+    rng = np.random.default_rng(5)
+    # and single obstacle cells strewn about, which a sparser sampling of a leg can miss
+    ter = Terrain(ter.origin_xy, ter.resolution_m, ter.elevation_m, ter.trees,
+                  ter.obstacles | (rng.random(ter.shape) < 0.04))
+    g = GridPlanner(ter, 3.0, ter.extent, resolution_m=2 * ter.resolution_m)
+    free = np.flatnonzero(~g.blocked.reshape(-1))
+    checked = 0
+    for _ in range(30):
+        a, b = g.centre(rng.choice(free, 2, replace=False))
+        try:
+            raw_xy, raw_dt = g.path(a, b, smooth=False)
+        except ValueError:
+            continue
+        monkeypatch.setattr(gp, 'SHORTCUT_BATCH', 1 << 30)  # one batch: all at once
+        xy1, dt1 = g.shortcut(raw_xy, raw_dt)
+        monkeypatch.setattr(gp, 'SHORTCUT_BATCH', 1)
+        xy2, dt2 = g.shortcut(raw_xy, raw_dt)
+        monkeypatch.undo()
+        assert_array_equal(xy2, xy1)
+        assert_array_equal(dt2, dt1)
+        checked += xy1.shape[0] > 2
+    assert checked >= 5
+
+
 def test_batched_ugvs_and_deterministic(circles):
     flat = Terrain.flat(16000, 20)
     probs = [((0.0, 0.0), 3600.0, UgvCurveOptions(speed_mps=5, radius_m=5, curve_pct=p,

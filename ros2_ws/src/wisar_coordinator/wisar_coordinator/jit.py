@@ -1,7 +1,8 @@
 """Compiled loops: numba's ``njit`` with its on-disk cache, wherever the package is installed.
 
 The compiled kernels (:mod:`.planning.sweep_kernel`, :mod:`.contact_kernel`: the bulk
-detection check and the plan scorer's UAV sightings) use
+detection check and the plan scorer's UAV sightings; :mod:`.planning.astar_kernel`: the
+grid's goal-directed search) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
 docs/planners.md, "Re-plan cost") and writes the machine code beside the source, in
 ``__pycache__``; every later process loads it.  numba falls back to a per-user folder when
@@ -78,6 +79,10 @@ def warm():
     from wisar_msgs_py.types import Trajectory
     PlanScorer(EvalSet(times, xy, np.ones((1, 3), bool)), 200.0).uav_times(
         Trajectory(times, np.zeros((3, 2))), 1.0, 1.0, 0.5)
+    from wisar_msgs_py.terrain import Terrain
+    from .planning.gridpath import GridPlanner
+    flat = Terrain.flat(200.0, 20.0)
+    GridPlanner(flat, 1.0, flat.extent).path((-50.0, -50.0), (50.0, 50.0), goal_directed=True)
 
 
 if __name__ == '__main__':

@@ -6,7 +6,9 @@ costs the travel time ``length / (speed * terrain.ugv_speed_factor(u, heading))`
 speed depends on where it is and where it heads (eq. 17).  Cells holding any obstacle are
 removed, and a diagonal move is allowed only when both cells it cuts past are free (no
 corner cutting).  Shortest travel times and paths come from
-:func:`scipy.sparse.csgraph.dijkstra`.  Outside the terrain grid the world is flat and open.
+:func:`scipy.sparse.csgraph.dijkstra`, or for one path to one goal from A*
+(:mod:`.astar_kernel`, ``path(..., goal_directed=True)``: the same travel time, fewer cells
+searched).  Outside the terrain grid the world is flat and open.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ class GridPlanner:
         self.blocked = blocked
         idx = np.arange(ny * nx).reshape(ny, nx)
         rows, cols, w = [], [], []
+        fastest = 0.0  # the fastest speed of any edge (m/s), for A*'s lower bound
         for dy, dx in _DIRS:
             ys_src = slice(max(0, -dy), ny - max(0, dy))
             xs_src = slice(max(0, -dx), nx - max(0, dx))
@@ -76,8 +79,14 @@ class GridPlanner:
             rows.append(src)
             cols.append(dst)
             w.append(length / (self.speed * f[ok]))
+            if ok.any():
+                fastest = max(fastest, self.speed * float(f[ok].max()))
         rows, cols, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
         self.graph = csr_matrix((w, (rows, cols)), shape=(ny * nx, ny * nx))
+        # 1 / the fastest edge speed, shrunk by a hair so that rounding cannot make the
+        # straight-line bound exceed an edge's cost
+        self._inv_fastest = (1.0 - 1e-9) / fastest if fastest > 0 else 0.0
+        self._centres = None
         self._runs: dict = {}
 
     # ------------------------------------------------------------------ cells
@@ -129,6 +138,21 @@ class GridPlanner:
         dist, pred = self._runs[key]
         return dist, pred, src
 
+    def run_to(self, start_xy, goal_cell: int, limit_s: float = np.inf):
+        """A* from the free cell nearest ``start_xy`` to ``goal_cell``
+        (:func:`.astar_kernel.astar`): ``(times, preds, source)`` as :meth:`run`, exact
+        for the goal and the cells it settled (``inf`` elsewhere)."""
+        from .astar_kernel import astar
+
+        src = self.nearest_free_cell(start_xy)
+        if self._centres is None:
+            c = self.centre(np.arange(self.shape[0] * self.shape[1]))
+            self._centres = (np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]))
+        g = self.graph
+        dist, pred = astar(g.indptr, g.indices, g.data, self._centres[0], self._centres[1],
+                           src, int(goal_cell), self._inv_fastest, float(limit_s))
+        return dist, pred, src
+
     def time_to(self, start_xy, goal_xy, limit_s: float = np.inf):
         """Travel times (s) from ``start_xy`` to each goal point (``inf`` if unreachable or
         outside the window); includes the straight legs between points and cell centres."""
@@ -141,17 +165,22 @@ class GridPlanner:
         return t + leg0 + leg1
 
     def path(self, start_xy, goal_xy, limit_s: float = np.inf, smooth: bool = True,
-             until_s: float = np.inf):
+             until_s: float = np.inf, goal_directed: bool = False):
         """Fastest path from ``start_xy`` to ``goal_xy``: ``(xy (n, 2), dt_s (n,))`` with the
         travel time from the start to each vertex; both ends included.  With ``smooth`` the
         grid path is shortened by line-of-sight shortcuts that are free of obstacles and no
         slower than the grid path they replace (:meth:`shortcut`).  With ``until_s``, a
         caller that follows the path only that long gets it up to its first (smoothed)
         vertex at or after ``until_s``: the same vertices as the whole path's up to there.
-        Raises ``ValueError`` when the goal is unreachable."""
-        dist, pred, src = self.run(start_xy, limit_s)
+        With ``goal_directed`` the grid path comes from A* (:meth:`run_to`: as fast as
+        Dijkstra's, found by searching fewer cells; where paths tie it may be another one).
+        Raises ``ValueError`` when the goal is unreachable (or, with ``limit_s``, farther)."""
         goal = np.asarray(goal_xy, float)
         g = self.nearest_free_cell(goal)
+        if goal_directed:
+            dist, pred, src = self.run_to(start_xy, g, limit_s)
+        else:
+            dist, pred, src = self.run(start_xy, limit_s)
         if not np.isfinite(dist[g]):
             raise ValueError('GridPlanner: goal unreachable from start')
         chain = [g]
@@ -183,24 +212,52 @@ class GridPlanner:
         farthest later vertex whose straight leg is obstacle-free and takes no longer
         (:func:`segment_time`) than the path it replaces.  It stops at the first kept vertex
         at or after ``until_s`` (each jump depends only on the vertex it leaves from, so
-        the vertices before are those of the whole shortening)."""
+        the vertices before are those of the whole shortening).
+
+        The candidates of a jump are tested from the farthest in growing batches, and the
+        first that passes ends the search: every leg is sampled as densely as the longest
+        candidate's (:func:`_leg_samples`), so the outcome is that of testing them all at
+        once."""
         n = xy.shape[0]
+        res = self.terrain.resolution_m
         out_xy, out_t = [xy[0]], [dt[0]]
         i = 0
         while i < n - 1 and out_t[-1] < until_s:
             js = np.arange(n - 1, i, -1)
-            a = np.broadcast_to(xy[i], (js.size, 2))
-            free = segments_free(self.terrain, a, xy[js], 0.25 * self.terrain.resolution_m)
-            tt = segment_time(self.terrain, a, xy[js], self.speed)
-            ok = free & (tt <= dt[js] - dt[i] + 1e-9)
-            ok[-1] = True  # the next vertex is always reachable along the grid edge
+            longest = float(np.hypot(*(xy[js] - xy[i]).T).max())
+            n_free = _leg_samples(longest, 0.25 * res, True)
+            n_time = _leg_samples(longest, 0.5 * res, False)
+            lo, size = 0, SHORTCUT_BATCH
+            while True:
+                sel = js[lo:lo + size]
+                a = np.broadcast_to(xy[i], (sel.size, 2))
+                free = segments_free(self.terrain, a, xy[sel], samples=n_free)
+                tt = segment_time(self.terrain, a, xy[sel], self.speed, samples=n_time)
+                ok = free & (tt <= dt[sel] - dt[i] + 1e-9)
+                if lo + size >= js.size:
+                    ok[-1] = True  # the next vertex is always reachable along the grid edge
+                if ok.any():
+                    break
+                lo, size = lo + size, 2 * size
             k = int(np.argmax(ok))
-            j = int(js[k])
+            j = int(sel[k])
             t_leg = float(tt[k]) if ok[k] and free[k] else float(dt[j] - dt[i])
             out_t.append(out_t[-1] + min(t_leg, float(dt[j] - dt[i])))
             out_xy.append(xy[j])
             i = j
         return np.asarray(out_xy), np.asarray(out_t)
+
+
+#: Candidates of a shortcut's first test batch (each later batch is twice the last).
+SHORTCUT_BATCH = 4
+
+
+def _leg_samples(length_m: float, step_m: float, ends: bool) -> int:
+    """How many points sample a leg of ``length_m`` every ``step_m``: with both ends
+    (:func:`segments_free`), or the midpoints of equal pieces (:func:`segment_time`)."""
+    if ends:
+        return max(2, int(math.ceil(length_m / step_m)) + 1)
+    return max(1, int(math.ceil(length_m / step_m)))
 
 
 def segment_free(terrain, a, b, step_m: float | None = None) -> bool:
@@ -216,33 +273,39 @@ def segment_free(terrain, a, b, step_m: float | None = None) -> bool:
     return bool(np.all(terrain.traversable(a + s * (b - a))))
 
 
-def segments_free(terrain, a, b, step_m: float | None = None) -> np.ndarray:
-    """:func:`segment_free` for many segments: ``a``, ``b`` shape ``(n, 2)`` -> bool ``(n,)``."""
+def segments_free(terrain, a, b, step_m: float | None = None, *,
+                  samples: int | None = None) -> np.ndarray:
+    """:func:`segment_free` for many segments: ``a``, ``b`` shape ``(n, 2)`` -> bool ``(n,)``.
+    Every segment is sampled at the same fractions: as many as the longest needs, or
+    ``samples`` points."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     if not terrain.has_obstacles:
         return np.ones(a.shape[0], bool)
-    step = step_m or 0.5 * terrain.resolution_m
-    length = np.hypot(*(b - a).T)
-    n = max(2, int(math.ceil(float(length.max(initial=0.0)) / step)) + 1)
-    s = np.linspace(0.0, 1.0, n)[None, :, None]
+    if samples is None:
+        step = step_m or 0.5 * terrain.resolution_m
+        samples = _leg_samples(float(np.hypot(*(b - a).T).max(initial=0.0)), step, True)
+    s = np.linspace(0.0, 1.0, samples)[None, :, None]
     pts = a[:, None] + s * (b - a)[:, None]
     return np.all(terrain.traversable(pts), axis=1)
 
 
-def segment_time(terrain, a, b, speed_mps: float, step_m: float | None = None) -> np.ndarray:
+def segment_time(terrain, a, b, speed_mps: float, step_m: float | None = None, *,
+                 samples: int | None = None) -> np.ndarray:
     """Travel time (s) of straight legs ``a -> b`` (``(n, 2)`` each) at ``speed_mps`` scaled
     by the terrain's UGV speed factor along the leg (sampled every ``step_m``, default half a
-    terrain cell); ``inf`` where a sample is impassable."""
+    terrain cell, at the midpoints of as many equal pieces as the longest leg needs, or of
+    ``samples`` pieces); ``inf`` where a sample is impassable."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     d = b - a
     length = np.hypot(d[:, 0], d[:, 1])
     if terrain is None or terrain.is_flat:
         return length / speed_mps
-    step = step_m or 0.5 * terrain.resolution_m
-    m = max(1, int(math.ceil(float(length.max(initial=0.0)) / step)))
-    s = (np.arange(m) + 0.5) / m
+    if samples is None:
+        step = step_m or 0.5 * terrain.resolution_m
+        samples = _leg_samples(float(length.max(initial=0.0)), step, False)
+    s = (np.arange(samples) + 0.5) / samples
     pts = a[:, None] + s[None, :, None] * d[:, None]
     heading = np.arctan2(d[:, 1], d[:, 0])
     f = terrain.ugv_speed_factor(pts, heading[:, None])

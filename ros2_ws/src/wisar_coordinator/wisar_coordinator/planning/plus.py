@@ -616,8 +616,8 @@ def pursue(terrain, start_xy, t0_s: float, t_end_s: float, speed_mps: float, goa
     """A UGV's path from ``start_xy`` at ``t0_s`` that keeps heading for the moving point
     ``goal(t)`` until ``t_end_s``: straight steps of ``step_s`` at ``speed_mps`` on flat open
     ground (stopping on the point); elsewhere, every ``step_s`` the fastest grid path
-    (:class:`.gridpath.GridPlanner`: the terrain's speed factors, no obstacle crossed) to
-    ``goal(t + step_s)``, followed for ``step_s``."""
+    (:class:`.gridpath.GridPlanner` searched by A*: the terrain's speed factors, no obstacle
+    crossed) to ``goal(t + step_s)``, followed for ``step_s``."""
     p = np.array([float(start_xy[0]), float(start_xy[1])])
     t = float(t0_s)
     ts, xs = [t], [p.copy()]
@@ -641,15 +641,15 @@ def pursue(terrain, start_xy, t0_s: float, t_end_s: float, speed_mps: float, goa
         box = (min(p[0], g[0]) - m, max(p[0], g[0]) + m, min(p[1], g[1]) - m,
                max(p[1], g[1]) + m)
         planner = grids.grid(speed_mps, box)
-        # Dijkstra stops at a travel time that covers any path that is not a long detour
-        # (exact within it); only a goal beyond that needs the whole window searched.
+        # The search (A*, goal-directed) gives up on paths slower than one that is not a
+        # long detour (exact within it); only a goal beyond that needs the whole window.
         near_s = PURSUE_LIMIT_FACTOR * float(np.hypot(*(g - p))) / speed_mps \
             + PURSUE_LIMIT_EXTRA_S
         try:
             try:
-                xy, tt = planner.path(p, g, limit_s=near_s, until_s=dt)
+                xy, tt = planner.path(p, g, limit_s=near_s, until_s=dt, goal_directed=True)
             except ValueError:
-                xy, tt = planner.path(p, g, until_s=dt)
+                xy, tt = planner.path(p, g, until_s=dt, goal_directed=True)
         except ValueError:  # the goal is walled off: wait
             xy, tt = p[None], np.zeros(1)
         if tt.size < 2 or tt[-1] <= 1e-9:
