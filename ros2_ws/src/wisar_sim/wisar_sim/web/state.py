@@ -208,7 +208,9 @@ class MapState:
         img = terrain_raster(terrain, ext, max(px_w, px_h))
         from PIL import Image
         buf = io.BytesIO()
-        Image.fromarray(img).resize((px_w, px_h)).save(buf, format='PNG', optimize=True)
+        # fast compression: the image is served on this machine (optimize=True took 6.3 s of
+        # CPU for example1's 1600 px, level 1 0.17 s, for a file 1.5 times as large)
+        Image.fromarray(img).resize((px_w, px_h)).save(buf, format='PNG', compress_level=1)
         self._terrain_png = buf.getvalue()
         self.terrain_extent = ext
         self._add({'k': 'terrain', 't': self.t_last or 0.0, 'extent': ext,
