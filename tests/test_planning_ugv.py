@@ -162,7 +162,7 @@ def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
     g = GridPlanner(ter, 3.0, ter.extent)
     rng = np.random.default_rng(3)
     free = np.flatnonzero(~g.blocked.reshape(-1))
-    w = g.graph.tocsr()
+    w = g.graph
     fewer = 0
     for _ in range(25):
         a, b = g.centre(rng.choice(free, 2, replace=False))

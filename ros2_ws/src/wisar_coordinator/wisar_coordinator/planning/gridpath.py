@@ -263,14 +263,8 @@ def _leg_samples(length_m: float, step_m: float, ends: bool) -> int:
 def segment_free(terrain, a, b, step_m: float | None = None) -> bool:
     """True when the straight segment ``a -> b`` crosses no obstacle cell (sampled every
     ``step_m``, default half a terrain cell, both ends included)."""
-    if not terrain.has_obstacles:
-        return True
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    step = step_m or 0.5 * terrain.resolution_m
-    n = max(2, int(math.ceil(float(np.hypot(*(b - a))) / step)) + 1)
-    s = np.linspace(0.0, 1.0, n)[:, None]
-    return bool(np.all(terrain.traversable(a + s * (b - a))))
+    return bool(segments_free(terrain, np.asarray(a, float)[None], np.asarray(b, float)[None],
+                              step_m)[0])
 
 
 def segments_free(terrain, a, b, step_m: float | None = None, *,
