@@ -189,6 +189,54 @@ def test_recorder_logs_messages_at_the_simulated_time_they_arrived(ros_context, 
 
 
 @pytest.mark.ros
+def test_recorder_places_a_late_clock_by_when_it_was_published(ros_context, ros_executor,
+                                                                tmp_path, monkeypatch):
+    """A /clock that reaches the recorder after a pose published after it (another writer's
+    path) still gives that pose its time, and a pose that arrives late keeps its own: a
+    message is logged at the latest /clock published before it was, a /clock at its own
+    time."""
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from wisar_sim import recorder_node as R
+
+    rec = R.RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('bag_dir', value=str(tmp_path / 'bag'))])
+    sub_of = dict((s.name, sub) for s, sub in rec.subs)
+
+    def clock(t, sent, recv):
+        c = Clock()
+        c.clock = C.to_stamp(t)
+        return serialize_message(c), {'source_timestamp': sent, 'received_timestamp': recv,
+                                      'publication_sequence_number': 1}
+
+    def pose(x, sent, recv):
+        return b'pose %d' % x, {'source_timestamp': sent, 'received_timestamp': recv,
+                                'publication_sequence_number': 1}
+
+    # 8001 arrives late: after a pose published after it, and after 8002 was published
+    arrived = {T.CLOCK: [clock(8000.0, 100, 101), clock(8001.0, 200, 300),
+                         clock(8002.0, 290, 401)],
+               '/uav_1/pose': [pose(0, 150, 160), pose(1, 250, 260), pose(2, 410, 420),
+                               pose(3, 280, 900)]}  # 3: published before 8002, arrived late
+    taken = {id(sub_of[t]): msgs for t, msgs in arrived.items()}
+    monkeypatch.setattr(R, 'take_messages', lambda sub: taken.pop(id(sub), []))
+    written = []
+    monkeypatch.setattr(rec.bag, 'write',
+                        lambda topic, t, data, sequence=0: written.append((data, t)))
+    rec.take_all()
+    rec.flush()
+    logged = dict((d, t) for d, t in written)
+    assert [logged[b'pose %d' % x] for x in range(4)] == [C.stamp_ns(8000.0),
+                                                          C.stamp_ns(8001.0),
+                                                          C.stamp_ns(8002.0),
+                                                          C.stamp_ns(8001.0)]
+    assert sorted(t for d, t in written if not d.startswith(b'pose')) == [
+        C.stamp_ns(8000.0), C.stamp_ns(8001.0), C.stamp_ns(8002.0)]
+    rec.destroy_node()
+
+
+@pytest.mark.ros
 def test_recorder_counts_a_poll_that_filled_a_queue(ros_context, ros_executor, ros_node,
                                                     tmp_path, monkeypatch):
     """Each subscription keeps RECORD_DEPTH samples (KEEP_LAST): a burst longer than that

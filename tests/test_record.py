@@ -290,10 +290,11 @@ def test_poses_decode_to_the_published_values_at_simulated_log_times(run, bag_co
         np.testing.assert_allclose(xy, ref['vehicles'][i], atol=1e-6)
         assert {m.header.frame_id for _, m in got} == {'map'}
         log = np.array([t for t, _ in got]) * 1e-9
-        # logged when the recorder had the step's /clock or the next one's; a pose can
-        # overtake its step's /clock on the way (other writer, other path), never the one
-        # before: the world's next /clock waits for the step's reports
-        assert np.all(log >= stamps - ctx.dt_s) and np.all(log <= stamps + 2 * ctx.dt_s)
+        # logged at the latest /clock published before the pose was (however late either
+        # reached the recorder): its step's, or in lockstep at most the next one's (the
+        # world's next /clock waits for the step's reports, and a vehicle publishes its pose
+        # of step k before it takes the observations of step k + 1)
+        assert np.all(log >= stamps - 1e-6) and np.all(log <= stamps + ctx.dt_s + 1e-6)
         assert np.mean(log >= stamps) > 0.5  # mostly after it
     clock = msgs['/clock']
     for t, m in clock:  # /clock is logged at its own time

@@ -9,10 +9,15 @@ message as the CDR bytes it arrived in (``raw`` subscriptions), with its ``ros2m
 into ``DIR/DIR_0.mcap`` (:class:`wisar_sim.bag.BagWriter`); ``DIR/metadata.yaml`` says what the
 bag holds, with the QoS profiles the publishers offered (from the graph).
 
-Log times are simulated time: the ``/clock`` the recorder had received when the message
-arrived (as rosbag2 does with ``use_sim_time``).  Messages that came before the first
-``/clock`` are logged at the scenario's start.  The order of arrival is the middleware's
-reception timestamp, so log times do not depend on how the recorder's own work is scheduled.
+Log times are simulated time: the latest ``/clock`` the world had published when the message
+was published, both placed by their publication timestamps (rmw's ``source_timestamp``;
+rosbag2 with ``use_sim_time`` takes instead the ``/clock`` it has itself received when the
+message arrives).  Messages from different writers reach the recorder by different paths and
+with different delays, and on a loaded machine either a ``/clock`` or a pose has been seen to
+come in steps after the other: by publication times, neither the paths nor the recorder's
+own scheduling move the log times.  A message is written :data:`SETTLE_NS` after it was
+published, in the order of publication.  Messages published before the first ``/clock`` are
+logged at the scenario's start (and so each ``/clock`` at its own time).
 
 Nothing is dropped in lockstep: the recorder reports ``ready`` in its heartbeat (``/recorder/
 heartbeat``) only once each of its subscriptions has matched all the topic's publishers, and
@@ -62,9 +67,10 @@ RECORD_DEPTH = 2000
 #: :data:`~wisar_msgs_py.node_common.LATCHED_PATIENCE_S`) before the recorder gives up
 #: waiting for it and records without it (a warning says so).
 ONCE_TRIES = 3
-#: A message is written once the wall clock is this far past its reception time (ns), so
-#: that every /clock received before it has been taken.
-SETTLE_NS = 50_000_000
+#: A message is written once the wall clock is this far past its publication time (ns), so
+#: that every /clock published before it has been taken (a /clock has been seen to reach the
+#: recorder three steps, about 0.1 s, after the poses of the next steps).
+SETTLE_NS = 1_000_000_000
 
 
 def _ignore(msg) -> None:  # never called: the executor does not run PolledGroup
@@ -108,8 +114,8 @@ class RecorderNode(TeamNode):
         self.once = LatchedWait(sp.name for sp in self.specs if sp.name in T.WORLD_LATCHED)
         self._clock_index = next(i for i, (sp, _) in enumerate(self.subs) if sp.name == T.CLOCK)
         self._topics = [None] * len(self.subs)  # bag topics, registered once matched
-        self._pending: list = []  # (received_ns, sub index, cdr, sequence)
-        self._clock_recv: list[int] = []  # reception times of /clock messages (sorted)
+        self._pending: list = []  # (published_ns, sub index, cdr, sequence)
+        self._clock_pub: list[int] = []  # publication times of /clock messages (sorted)
         self._clock_sim: list[int] = []  # and their times
         self.stats = {'polls': 0, 'poll_s': 0.0, 'take_s': 0.0, 'write_s': 0.0}
         self.possible_drops: dict[str, int] = {}  # topic -> polls that filled its queue
@@ -185,24 +191,26 @@ class RecorderNode(TeamNode):
                     f'as the queue holds: older ones may have been dropped (the recorder '
                     f'fell behind)')
             for data, info in taken:
-                recv = info['received_timestamp'] or now  # (an rmw that does not stamp)
+                # (an rmw that does not stamp: when it arrived, or when it was taken)
+                sent = info.get('source_timestamp') or info['received_timestamp'] or now
                 if i == clock:
-                    j = bisect.bisect_right(self._clock_recv, recv)
-                    self._clock_recv.insert(j, recv)
+                    j = bisect.bisect_right(self._clock_pub, sent)
+                    self._clock_pub.insert(j, sent)
                     self._clock_sim.insert(j, clock_ns(data))
                 elif self.once:
                     self.once.received(self.subs[i][0].name)
-                pending.append((recv, i, data, info['publication_sequence_number']))
+                pending.append((sent, i, data, info['publication_sequence_number']))
                 n += 1
         return n
 
-    def _sim_ns(self, recv: int) -> int:
-        j = bisect.bisect_right(self._clock_recv, recv) - 1
+    def _sim_ns(self, sent: int) -> int:
+        """The time of the latest /clock published at or before ``sent``."""
+        j = bisect.bisect_right(self._clock_pub, sent) - 1
         return self._clock_sim[j] if j >= 0 else self.t0_ns
 
     def flush(self, watermark_ns: int | None = None) -> None:
-        """Write the messages received before ``watermark_ns`` (all of them with None), in
-        the order they arrived."""
+        """Write the messages published before ``watermark_ns`` (all of them with None), in
+        the order they were published."""
         if not self._pending:
             return
         self._pending.sort(key=lambda m: (m[0], m[1]))
@@ -212,8 +220,8 @@ class RecorderNode(TeamNode):
             cut = bisect.bisect_right(self._pending, watermark_ns, key=lambda m: m[0])
             ready, self._pending = self._pending[:cut], self._pending[cut:]
         write = self.bag.write
-        for recv, i, data, seq in ready:
-            t = self._sim_ns(recv)
+        for sent, i, data, seq in ready:
+            t = self._sim_ns(sent)  # a /clock's own time (the latest published at its own)
             write(self._topics[i] or self._topic(i), t, data, sequence=seq or 0)
 
     def poll(self):
