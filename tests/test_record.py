@@ -237,6 +237,70 @@ def test_live_map_shows_the_team_the_curves_and_the_find(run):
     assert not s['errors'], s['errors']
 
 
+def _live_server(state):
+    """A live MapServer of ``state`` on its own asyncio loop, in a thread: (url, stop)."""
+    import asyncio
+    from wisar_sim.web.server import MapServer
+    server = MapServer(state, mode='live', port=free_port())
+    loop = asyncio.new_event_loop()
+    started = threading.Event()
+
+    def serve():
+        asyncio.set_event_loop(loop)
+        loop.run_until_complete(server.start())
+        started.set()
+        loop.run_forever()
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    assert started.wait(30)
+
+    def stop():
+        asyncio.run_coroutine_threadsafe(server.close('test over'), loop).result(10)
+        loop.call_soon_threadsafe(loop.stop)
+        th.join(10)
+    return server.url, stop
+
+
+@pytest.mark.parametrize('fps', [2, 3])
+def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
+    """New records are drawn at most ``?fps=`` times a second (default 2), the last of them
+    too: counted as the changes of the sim clock on the page while a clock ticks 20 times a
+    second (the server pushes 5 times a second)."""
+    from rosgraph_msgs.msg import Clock
+    from wisar_msgs_py import topics as T
+    from wisar_sim.web.state import MapState
+
+    state = MapState(['uav_1'], title='fps')
+
+    def tick(t):
+        m = Clock()
+        m.clock.sec = int(t)
+        state.ingest(T.CLOCK, m)
+    tick(8000)
+    url, stop = _live_server(state)
+    pg = browser.new_page(viewport={'width': 1400, 'height': 860}, bypass_csp=True)
+    try:
+        pg.goto(f'{url}?fps={fps}' if fps != 2 else url)  # 2: the default
+        pg.wait_for_selector('#sim-time:text("8000 s")')
+        pg.evaluate("""() => { window.__changes = 0;
+            new MutationObserver(() => { window.__changes++; }).observe(
+                document.getElementById('sim-time'), {childList: true, characterData: true,
+                                                      subtree: true}); }""")
+        t0 = time.monotonic()
+        for k in range(1, 121):  # 6 s
+            tick(8000 + k)
+            time.sleep(max(0.0, t0 + 0.05 * k - time.monotonic()))
+        elapsed = time.monotonic() - t0
+        pg.wait_for_selector('#sim-time:text("8120 s")')  # the last records are drawn
+        changes = pg.evaluate('() => window.__changes')
+        print(f'fps {fps}: {changes} redraws in {elapsed:.1f} s')
+        assert pg.evaluate('() => LIVE_FPS') == fps
+        assert 1 <= changes <= fps * (elapsed + 1.0) + 1, (changes, elapsed)
+    finally:
+        pg.close()
+        stop()
+
+
 # ------------------------------------------------------------------------------- the bag
 def test_bag_lists_every_team_topic_with_its_type(run, bag_contents):
     from wisar_msgs_py import topics as T

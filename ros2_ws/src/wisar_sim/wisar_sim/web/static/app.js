@@ -374,8 +374,22 @@ function invalidate() {
   S.dirty = true;
   if (!framePending) { framePending = true; requestAnimationFrame(frame); }
 }
+// New records redraw the map at most LIVE_FPS times a second (?fps=N in the address, 0.2 to
+// 30; default 2): any frame costs a browser without a GPU 15-30 ms of CPU however little
+// has changed (headless Chromium, 1400 x 860), a redraw per push (5 a second) more than a
+// tenth of a core beside the team.  A pan, a zoom, the timeline or playing are drawn at once.
+const LIVE_FPS = Math.min(Math.max(parseFloat(new URLSearchParams(location.search).get('fps')) || 2, 0.2), 30);
+let lastFrameAt = -Infinity, recordsTimer = null;
+function invalidateRecords() {
+  S.dirty = true;
+  if (framePending || recordsTimer !== null) return;
+  const wait = lastFrameAt + 1000 / LIVE_FPS - performance.now();
+  if (wait <= 0) { framePending = true; requestAnimationFrame(frame); return; }
+  recordsTimer = setTimeout(() => { recordsTimer = null; if (S.dirty) invalidate(); }, wait);
+}
 function frame(now) {
   framePending = false;
+  lastFrameAt = performance.now();
   if (S.playing) {
     const r = tRange();
     if (r && S.lastFrame != null) {
@@ -469,7 +483,7 @@ function connect() {
         S.T = isFinite(START_T) ? START_T : S.clocks[0].t;
         S.follow = false;
       }
-      invalidate();
+      invalidateRecords();
     } else if (m.type === 'bye') {
       ended = true; setStatus('ended', `ended: ${m.reason}`);
     }
