@@ -394,6 +394,51 @@ def test_map_curves_mark_the_lkp():
     assert np.all(r_out > r_mid)
 
 
+def test_map_terrain_drawn_in_the_background_is_not_drawn_again_from_the_grids(monkeypatch,
+                                                                              capsys):
+    """A terrain given at start is drawn in a thread; the world's grids, arriving meanwhile,
+    are not drawn again; if that drawing fails, the grids are drawn."""
+    import threading
+    import wisar_sim.viz as viz
+    from wisar_msgs_py.terrain import Terrain
+    from wisar_sim.web.state import MapState
+
+    elev = np.add.outer(np.arange(40.0), np.arange(50.0))
+    tr = Terrain((-100.0, -80.0), 5.0, elev, np.zeros(elev.shape, bool),
+                 np.zeros(elev.shape, bool))
+    grids = {T.OBSTACLES: 'obstacles', T.TREE_COVER: 'tree_cover', T.ELEVATION: 'elevation'}
+    msgs = C.terrain_to_grids(tr, stamp_s=8000.0)
+    real, release, drawn = viz.terrain_raster, threading.Event(), []
+
+    def slow(terrain, view, px):
+        drawn.append(terrain)
+        assert release.wait(30)
+        if len(drawn) == 1 and fail:
+            raise RuntimeError('drawing failed')
+        return real(terrain, view, px)
+    monkeypatch.setattr(viz, 'terrain_raster', slow)
+    for fail in (False, True):
+        drawn.clear()
+        release.clear()
+        s = MapState()
+        th = s.draw_terrain_in_background(tr)
+        for topic, key in grids.items():  # the grids come while it draws
+            s.ingest(topic, msgs[key])
+        assert len(drawn) == 1
+        release.set()
+        th.join(30)
+        if fail:  # said, and the next grid message draws the world's terrain
+            assert s.terrain_png() is None
+            assert 'RuntimeError: drawing failed' in capsys.readouterr().err
+            s.ingest(T.ELEVATION, msgs['elevation'])
+        assert s.terrain_png() is not None and len(drawn) == 1 + fail
+        assert [r['k'] for r in s.since(0)] == ['terrain']
+        if fail:  # drawn from the grids: the same cells
+            assert drawn[1] is not tr and drawn[1].elevation_m.shape == elev.shape
+        else:
+            assert drawn == [tr]
+
+
 # ------------------------------------------------------------------------------- refusals
 @pytest.mark.parametrize('argv, problem', [
     (['--port', '0'], '--port: must be between 1 and 65535'),

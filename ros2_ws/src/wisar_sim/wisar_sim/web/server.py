@@ -232,10 +232,11 @@ def _serve_live(args, argv) -> int:
         vehicles = [v.name for v in sc.team.vehicles]
         title, n_true = sc.name, int(sc.target.true_count)
     state = MapState(vehicles, title=title, n_true=n_true)
+    terrain = None
     if args.terrain is not None:
         from wisar_msgs_py.terrain import Terrain, TerrainError
         try:
-            state.set_terrain(Terrain.load(args.terrain))
+            terrain = Terrain.load(args.terrain)
         except (OSError, ValueError, TerrainError) as exc:
             print(f'{PROG}: --terrain: {args.terrain}: {exc}', file=sys.stderr)
             return 2
@@ -266,6 +267,10 @@ def _serve_live(args, argv) -> int:
     node = None
     try:
         node = BridgeNode(state, vehicles=vehicles)
+        if terrain is not None:
+            # drawn once the node exists (1-3 s of CPU): a run that waits for the map to be
+            # connected (run_team.sh --web) does not wait for its picture too
+            state.draw_terrain_in_background(terrain)
         print(f'{PROG}: map at {server.url} (Ctrl-C to stop)', flush=True)
         executor = SingleThreadedExecutor()
         executor.add_node(node)

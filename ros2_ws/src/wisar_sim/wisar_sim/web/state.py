@@ -31,6 +31,7 @@ import io
 import json
 import math
 import re
+import sys
 import threading
 
 import numpy as np
@@ -74,6 +75,7 @@ class MapState:
         self.terrain_extent: list | None = None
         self.t_last: float | None = None
         self._lock = threading.Lock()
+        self._terrain_drawing = False  # a terrain given at start is being drawn
 
     # ------------------------------------------------------------------ reading
     def meta(self) -> dict:
@@ -138,7 +140,8 @@ class MapState:
                        'pts': [[_r(p.position.x), _r(p.position.y)] for p in msg.poses]})
         elif topic in _GRIDS:
             self._grids[_GRIDS[topic]] = msg
-            if len(self._grids) == len(_GRIDS) and self._terrain_png is None:
+            if (len(self._grids) == len(_GRIDS) and self._terrain_png is None
+                    and not self._terrain_drawing):
                 self._terrain()
 
     def _pose(self, v, msg):
@@ -196,6 +199,24 @@ class MapState:
         # the elevation grid holds 0..100 from the lowest to the highest cell: its colours
         # (scaled between the extremes) are those of the metres it came from
         self.set_terrain(Terrain(origin, res, elev.astype(float), trees, obst))
+
+    def draw_terrain_in_background(self, terrain) -> threading.Thread:
+        """:meth:`set_terrain` in a thread of its own, so that the map's node can join the
+        team meanwhile (the world's grids are not drawn again while it runs; they are if it
+        fails)."""
+        self._terrain_drawing = True
+
+        def work():
+            try:
+                self.set_terrain(terrain)
+            except Exception as exc:  # noqa: BLE001 - the world's grids are drawn instead
+                print(f'map: the terrain could not be drawn ({type(exc).__name__}: {exc}); '
+                      f"the world's grids will be", file=sys.stderr, flush=True)
+            finally:
+                self._terrain_drawing = False
+        th = threading.Thread(target=work, name='map-terrain', daemon=True)
+        th.start()
+        return th
 
     def set_terrain(self, terrain) -> None:
         """Draw ``terrain`` (a :class:`~wisar_msgs_py.terrain.Terrain`) as the map's
