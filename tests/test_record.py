@@ -237,30 +237,6 @@ def test_live_map_shows_the_team_the_curves_and_the_find(run):
     assert not s['errors'], s['errors']
 
 
-def _live_server(state):
-    """A live MapServer of ``state`` on its own asyncio loop, in a thread: (url, stop)."""
-    import asyncio
-    from wisar_sim.web.server import MapServer
-    server = MapServer(state, mode='live', port=free_port())
-    loop = asyncio.new_event_loop()
-    started = threading.Event()
-
-    def serve():
-        asyncio.set_event_loop(loop)
-        loop.run_until_complete(server.start())
-        started.set()
-        loop.run_forever()
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
-    assert started.wait(30)
-
-    def stop():
-        asyncio.run_coroutine_threadsafe(server.close('test over'), loop).result(10)
-        loop.call_soon_threadsafe(loop.stop)
-        th.join(10)
-    return server.url, stop
-
-
 @pytest.mark.parametrize('fps', [2, 3])
 def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
     """New records are drawn at most ``?fps=`` times a second (default 2), the last of them
@@ -277,9 +253,12 @@ def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
         m.clock.sec = int(t)
         state.ingest(T.CLOCK, m)
     tick(8000)
-    url, stop = _live_server(state)
+    from wisar_sim.web.server import MapServer
+    server = MapServer(state, mode='live', port=free_port())
+    loop, thread = server.serve_in_thread()
     pg = browser.new_page(viewport={'width': 1400, 'height': 860}, bypass_csp=True)
     try:
+        url = server.url
         pg.goto(f'{url}?fps={fps}' if fps != 2 else url)  # 2: the default
         pg.wait_for_selector('#sim-time:text("8000 s")')
         pg.evaluate("""() => { window.__changes = 0;
@@ -298,7 +277,7 @@ def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
         assert 1 <= changes <= fps * (elapsed + 1.0) + 1, (changes, elapsed)
     finally:
         pg.close()
-        stop()
+        server.stop_thread(loop, thread, 'test over', timeout_s=10.0)
 
 
 # ------------------------------------------------------------------------------- the bag

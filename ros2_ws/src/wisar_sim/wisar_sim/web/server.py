@@ -108,6 +108,42 @@ class MapServer:
             raise UsageError(f'--port: cannot serve on {self.host}:{self.port} '
                              f'({exc.strerror or exc})') from None
 
+    def serve_in_thread(self):
+        """Serve on an asyncio loop of its own, in a daemon thread: ``(loop, thread)`` once
+        the server listens (:class:`UsageError` if it cannot)."""
+        loop = asyncio.new_event_loop()
+        started = threading.Event()
+        failure: list = []
+
+        def serve():
+            asyncio.set_event_loop(loop)
+            try:
+                loop.run_until_complete(self.start())
+            except UsageError as exc:
+                failure.append(exc)
+                started.set()
+                return
+            started.set()
+            loop.run_forever()
+
+        thread = threading.Thread(target=serve, name='map-server', daemon=True)
+        thread.start()
+        started.wait()
+        if failure:
+            raise failure[0]
+        return loop, thread
+
+    def stop_thread(self, loop, thread, reason: str, timeout_s: float = 2.0) -> None:
+        """:meth:`close` the server of :meth:`serve_in_thread` (pages told ``reason``) and
+        stop its loop and thread."""
+        fut = asyncio.run_coroutine_threadsafe(self.close(reason), loop)
+        try:
+            fut.result(timeout=timeout_s)
+        except Exception:  # noqa: BLE001 - leaving anyway
+            pass
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(timeout=1.0)
+
     async def close(self, reason: str = 'stopped') -> None:
         """Push what is left to every page, tell it why the map stops, close."""
         self._closing = reason
@@ -241,26 +277,10 @@ def _serve_live(args, argv) -> int:
             print(f'{PROG}: --terrain: {args.terrain}: {exc}', file=sys.stderr)
             return 2
     server = MapServer(state, mode='live', host=args.host, port=args.port)
-    loop = asyncio.new_event_loop()
-    started = threading.Event()
-    failure: list = []
-
-    def serve():
-        asyncio.set_event_loop(loop)
-        try:
-            loop.run_until_complete(server.start())
-        except UsageError as exc:
-            failure.append(exc)
-            started.set()
-            return
-        started.set()
-        loop.run_forever()
-
-    thread = threading.Thread(target=serve, name='map-server', daemon=True)
-    thread.start()
-    started.wait()
-    if failure:
-        print(f'{PROG}: {failure[0]}', file=sys.stderr)
+    try:
+        loop, thread = server.serve_in_thread()
+    except UsageError as exc:
+        print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
     install_interrupt_handler()
     rclpy.init(args=argv)
@@ -284,13 +304,7 @@ def _serve_live(args, argv) -> int:
                 print(f'{PROG}: dropped {state.dropped} malformed messages ('
                       + '; '.join(f'{t}: {why}' for t, why in state.drop_reasons.items())
                       + ')', flush=True)
-        fut = asyncio.run_coroutine_threadsafe(server.close('the team has stopped'), loop)
-        try:
-            fut.result(timeout=2.0)
-        except Exception:  # noqa: BLE001 - leaving anyway
-            pass
-        loop.call_soon_threadsafe(loop.stop)
-        thread.join(timeout=1.0)
+        server.stop_thread(loop, thread, 'the team has stopped')
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
