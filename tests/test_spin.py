@@ -77,14 +77,18 @@ def test_spin_until_a_condition():
 
 
 _HUNG_TEARDOWN = r'''
-import sys, time
+import re, sys, time
 import rclpy
 from wisar_msgs_py import node_common as NC
 
-def hang():
-    time.sleep(30)  # the middleware never returns
+def hang():  # the middleware never returns
+    if sys.argv[2] == 'sleep':  # waiting, with the interpreter lock released
+        time.sleep(30)
+    else:  # busy in C code that keeps the lock (a regular expression that backtracks forever)
+        re.match(r'(a+)+$', 'a' * 64 + 'b')
 
-rclpy.try_shutdown = hang
+if sys.argv[3] == 'shutdown':
+    rclpy.try_shutdown = hang
 if sys.argv[1] == 'fail':
     def make():
         raise RuntimeError('cannot build')
@@ -94,35 +98,63 @@ else:
         node = rclpy.create_node('teardown_probe', start_parameter_services=False)
         node.finished = Future()
         node.finished.set_result(None)
+        if sys.argv[3] == 'destroy':  # the first step of the teardown
+            node.destroy_node = hang
         return node
 sys.exit(NC.run_nodes([make], 'probe', until_finished=True))
 '''
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('case, status', [('ok', 0), ('fail', 1)])
+@pytest.mark.parametrize('case, status, how, where', [
+    ('ok', 0, 'sleep', 'shutdown'), ('fail', 1, 'sleep', 'shutdown'),
+    ('ok', 0, 'holds_the_lock', 'shutdown'), ('fail', 1, 'holds_the_lock', 'shutdown'),
+    ('ok', 0, 'holds_the_lock', 'destroy')])
 def test_a_teardown_the_middleware_never_finishes_ends_the_process_with_its_status(
-        case, status, tmp_path):
+        case, status, how, where, tmp_path):
     """A node process whose middleware shutdown blocks (Fast DDS has been seen to) ends by
-    itself a TEARDOWN_S or so after its own work, with the status of the run (not the
-    supervisor's SIGKILL later), and says so."""
+    itself within its teardown deadline, with the status of the run (not the supervisor's
+    SIGKILL later), and says so -- also when the blocked call keeps the interpreter lock, so
+    that no Python thread can run: the C library's timer ends it then, after faulthandler has
+    written the stacks (the hung call among them).  The deadline runs from the teardown's
+    start: a hang in the first node's destruction is covered too."""
     import subprocess
     import sys
     import time
 
-    from wisar_msgs_py.node_common import TEARDOWN_S
-
     script = tmp_path / 'probe.py'
     script.write_text(_HUNG_TEARDOWN)
     t0 = time.monotonic()
-    out = subprocess.run([sys.executable, str(script), case], capture_output=True, text=True,
-                         timeout=60)
+    out = subprocess.run([sys.executable, str(script), case, how, where],
+                         capture_output=True, text=True, timeout=60)
     took = time.monotonic() - t0
     assert out.returncode == status, out.stderr
-    assert 'the middleware did not finish its shutdown' in out.stderr
     assert took < 25  # not the 30 s of the hung call
+    if how == 'sleep':
+        assert 'the middleware did not finish its shutdown' in out.stderr
+    else:  # only the C library's timer could end it; faulthandler wrote where it was
+        assert 'the middleware did not finish its shutdown' not in out.stderr
+        assert 'Timeout' in out.stderr and 'in hang' in out.stderr, out.stderr
     if case == 'fail':
         assert 'cannot build' in out.stderr
+
+
+def test_the_native_exit_can_be_moved_and_disarmed(tmp_path):
+    """NativeExit: armed again, the later time counts; disarmed, the process lives on."""
+    import subprocess
+    import sys
+    code = (
+        'import time\n'
+        'from wisar_msgs_py.native_exit import NativeExit\n'
+        'n = NativeExit()\n'
+        'n.arm(0.3, 5); n.arm(1.0, 7)\n'        # moved: status 7, not 5 at 0.3 s
+        'time.sleep(0.6); print("alive", flush=True)\n'
+        'n.disarm(); time.sleep(0.8); print("still", flush=True)\n'
+        'n.arm(0.2, 3); time.sleep(5); print("never", flush=True)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.stdout.split() == ['alive', 'still'], (out.stdout, out.stderr)
+    assert out.returncode == 3
 
 
 def test_the_teardown_watchdog_is_idle_outside_a_node_process():

@@ -28,6 +28,7 @@ algorithm; those live in the core and are reused as they are).  It
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import json
 import os
 import signal
@@ -61,28 +62,39 @@ STALL_S = 1.0
 #: readers to acknowledge what it published last (the world exits right after its last
 #: step).  A node stopped by a signal does not wait: its readers may be gone.
 ACK_WAIT_S = 1.0
-#: Wall seconds the middleware's part of a node's teardown (destroying its entities, the
-#: context's shutdown) may take once the node's own work is done; past that the process
-#: exits (status 0, with a line on stderr) instead of waiting for the supervisor's SIGKILL.
-#: Fast DDS has been seen to block there for good (once in about ten fault-test runs, a
-#: vehicle killed after printing its last line); a normal teardown takes a few tenths.
-TEARDOWN_S = 1.5
+#: Wall seconds a node process's teardown (destroying its nodes and their entities, the
+#: executor's and the context's shutdown) may take in all, from its start; past that the
+#: process exits with the run's status (0, 1 or 2) and a line on stderr, instead of waiting
+#: for the supervisor's SIGKILL (which comes ``SIGINT_GRACE_S + SIGTERM_GRACE_S`` = 3.5 s
+#: after its SIGINT).  Fast DDS has been seen to block in its shutdown for good (about once
+#: in ten fault-test runs); a normal teardown takes a few tenths.  A node that ends by itself
+#: gets :data:`ACK_WAIT_S` more.
+TEARDOWN_S = 2.0
+#: If the teardown watchdog's Python thread cannot run by then (a middleware call that blocks
+#: while holding the interpreter lock), :class:`~wisar_msgs_py.native_exit.NativeExit` ends
+#: the process this much later, without Python, after writing every thread's stack to stderr.
+NATIVE_EXIT_AFTER_S = 0.5
 
 
 class _Teardown:
     """The teardown deadline of a node process (see :data:`TEARDOWN_S`), armed only while
-    :func:`run_nodes` tears its nodes down: :meth:`allow` pushes it out; a daemon thread,
-    started by the first call, ends the process with the run's status when it passes;
-    :meth:`finish` disarms it."""
+    :func:`run_nodes` tears its nodes down: :meth:`begin` arms it, :meth:`allow` pushes it
+    out; a daemon thread ends the process with the run's status when it passes (and a timer
+    of the C library, :data:`NATIVE_EXIT_AFTER_S` later, if that thread cannot run);
+    :meth:`finish` disarms both."""
 
     def __init__(self):
         self.active = False
         self.deadline = None
         self.label, self.status = '', 0
         self._lock = threading.Lock()
+        self._native = None
 
-    def begin(self, label: str, status: int) -> None:
-        self.label, self.status, self.active = label, int(status), True
+    def begin(self, label: str, status: int, seconds: float = TEARDOWN_S) -> None:
+        with self._lock:
+            self.label, self.status, self.active = label, int(status), True
+            self.deadline = None
+        self.allow(seconds)
 
     def allow(self, seconds: float) -> None:
         with self._lock:
@@ -91,12 +103,19 @@ class _Teardown:
             end = time.monotonic() + float(seconds)
             first = self.deadline is None
             self.deadline = end if first else max(self.deadline, end)
+            if self._native is None:
+                from wisar_msgs_py.native_exit import NativeExit
+                self._native = NativeExit()
+            self._native.arm(self.deadline - time.monotonic() + NATIVE_EXIT_AFTER_S,
+                             self.status)
         if first:
             threading.Thread(target=self._watch, name='teardown-watchdog', daemon=True).start()
 
     def finish(self) -> None:
         with self._lock:
             self.active, self.deadline = False, None
+            if self._native is not None:
+                self._native.disarm()
 
     def _watch(self) -> None:
         while True:
@@ -108,7 +127,8 @@ class _Teardown:
                 break
             time.sleep(min(left, 0.05))
         print(f'{self.label}: the middleware did not finish its shutdown within '
-              f'{TEARDOWN_S:g} s of the node\'s own; exiting', file=sys.stderr, flush=True)
+              f'{TEARDOWN_S:g} s; exiting', file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stdout.flush()
         os._exit(self.status)
 
@@ -258,13 +278,12 @@ class TeamNode(Node):
     def destroy_node(self):
         self._hb_stop.set()
         if self._hb_thread.is_alive() and self._hb_thread is not threading.current_thread():
-            self._hb_thread.join(timeout=2.0)
+            self._hb_thread.join(timeout=0.5)
         if self.context.ok():  # ending by itself, not stopped by a signal
             TEARDOWN.allow(ACK_WAIT_S + TEARDOWN_S)
             self.wait_for_acks(ACK_WAIT_S)
         print(f'[{self.hb_name}] published: {json.dumps(self.published, sort_keys=True)}',
               file=sys.stderr, flush=True)
-        TEARDOWN.allow(TEARDOWN_S)  # what is left is the middleware's
         return super().destroy_node()
 
     def wait_for_acks(self, timeout_s: float) -> bool:
@@ -647,7 +666,6 @@ def run_nodes(makers, label: str, args=None, *, until_finished: bool = False) ->
                 if executor is not None:
                     executor.remove_node(node)
                 node.destroy_node()
-            TEARDOWN.allow(TEARDOWN_S + 1.0)  # the executor's shutdown waits up to 1 s
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             rclpy.try_shutdown()
