@@ -189,6 +189,51 @@ def test_serpentine_covers_still_targets_of_its_band(curves):
     assert np.all(k2[:, 0] < 0)
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_compiled_serpentines_equal_the_numpy_reference(seed):
+    """The compiled loop flies what the numpy loop flies: the same rows (to rounding), lane
+    counts, first-pass times and progress, on random batches of specs: both directions,
+    several sectors (adjacent or with transits between them), narrow and wide bands, early
+    ends, lopsided curves and starts off the curves."""
+    from wisar_coordinator.planning.plus import simulate_serpentines_reference
+    rng = np.random.default_rng(seed)
+    c = analytic_curves(t_max_s=6000.0, ellipticity=float(rng.uniform(0.0, 0.5)))
+    specs = []
+    for _ in range(int(rng.integers(3, 9))):
+        n = int(rng.integers(1, 5))
+        width = float(rng.uniform(0.2, 1.2))
+        lo0 = float(rng.uniform(0, TWO_PI))
+        gap = float(rng.choice([0.0, 0.3]))  # 0: adjacent sectors; else transits
+        sec = np.array([(lo0 + k * (width + gap), lo0 + k * (width + gap) + width)
+                        for k in range(n)])
+        prog = int(rng.choice([1, -1]))
+        if prog < 0:
+            sec = sec[::-1]
+        a = float(rng.uniform(0, 60))
+        b = min(100.0, a + float(rng.uniform(0.5, 30)))
+        t1 = 3600.0 + float(rng.uniform(300, 2400))
+        start = tuple(rng.uniform(-2000, 2000, 2))
+        specs.append(SerpentineSpec(start, 3600.0, t1, float(rng.uniform(30, 70)),
+                                    float(rng.uniform(15, 40)), (a, b), sec, prog,
+                                    float(rng.uniform(0.6, 1.2))))
+    dth = float(rng.uniform(TWO_PI / 120, TWO_PI / 40))
+    got = simulate_serpentines(c, specs, dtheta_rad=dth)
+    ref = simulate_serpentines_reference(c, specs, dtheta_rad=dth)
+    assert len(got) == len(ref) == len(specs)
+    for g, r in zip(got, ref):
+        assert g.path.shape == r.path.shape
+        assert_allclose(g.path, r.path, rtol=1e-12, atol=1e-9)
+        assert g.lanes == r.lanes
+        assert g.t_first_pass_s == pytest.approx(r.t_first_pass_s, rel=1e-12)
+        assert g.progress == pytest.approx(r.progress, rel=1e-12)
+        assert_allclose(g.trajectory.xy, r.trajectory.xy, rtol=1e-12, atol=1e-9)
+    # A cycle cap stops both at the same lane.
+    got = simulate_serpentines(c, specs[:2], dtheta_rad=dth, max_cycles=3)
+    ref = simulate_serpentines_reference(c, specs[:2], dtheta_rad=dth, max_cycles=3)
+    assert [g.lanes for g in got] == [r.lanes for r in ref] == [3, 3]
+    assert [g.progress for g in got] == [r.progress for r in ref]
+
+
 def test_uav_groups_share_the_circle():
     c = analytic_curves(t_max_s=6000.0)
     uavs = [('uav_1', 50.0, 30.0), ('uav_2', 50.0, 30.0), ('uav_3', 100.0, 30.0)]

@@ -2,7 +2,8 @@
 
 The compiled kernels (:mod:`.planning.sweep_kernel`, :mod:`.contact_kernel`: the bulk
 detection check and the plan scorer's UAV sightings; :mod:`.planning.astar_kernel`: the
-grid's goal-directed search) use
+grid's goal-directed search; :mod:`.planning.serpentine_kernel`: ``proposed_plus``'s UAV
+serpentines) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
 docs/planners.md, "Re-plan cost") and writes the machine code beside the source, in
 ``__pycache__``; every later process loads it.  numba falls back to a per-user folder when
@@ -51,6 +52,7 @@ def warm():
 
     from .coverage import first_contacts
     from .curves import IsoCurves
+    from .planning.plus import SerpentineSpec, simulate_serpentines
     from .planning.uav_range import EffortMap, LaneSpec, simulate_lanes
 
     times, pcts = np.array([0.0, 100.0, 200.0]), np.array([0.0, 50.0, 100.0])
@@ -71,6 +73,8 @@ def warm():
                          e_end=one(40.0), C=one(1.0), speed=one(20.0), radius=one(2.0),
                          vt_max=one(0.5), emap=EffortMap([()]))
         simulate_lanes(curves, lanes, dtheta=0.1, t_limit=150.0, record=True)
+        simulate_serpentines(curves, [SerpentineSpec((15.0, 0.0), 5.0, 60.0, 20.0, 2.0,
+                                                     (0.0, 50.0), np.array([[0.0, 1.0]]))])
     xy = np.zeros((1, 3, 2))
     first_contacts(xy, xy, np.array([1.0]))
     first_contacts(xy, xy, np.array([1.0]), target_visible=np.ones((1, 3), bool))

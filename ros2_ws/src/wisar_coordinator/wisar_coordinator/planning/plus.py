@@ -162,10 +162,11 @@ class SerpentineResult:
 
 
 def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
-                         max_cycles: int = 100_000) -> list[SerpentineResult]:
-    """Fly every :class:`SerpentineSpec` (vectorised over the specs; see the class).
+                         max_cycles: int = 100_000, compiled: bool = True
+                         ) -> list[SerpentineResult]:
+    """Fly every :class:`SerpentineSpec` (see the class).
 
-    The specs advance in lockstep, one lane per cycle.  A sector is crossed in ``K`` lane
+    Each spec flies one lane per cycle.  A sector is crossed in ``K`` lane
     steps of equal bearing (``K`` from the widest sector and ``dtheta_rad``), so a lane is
     ``K + 1`` points at fixed bearings of the sector, each with its own percentile.  A cycle
     is a *move* step, then the lane:
@@ -181,11 +182,31 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
     * the lane: ``K`` steps across the sector, away from the edge the UAV is on.
 
     Every step is eq. 11: the UAV flies straight at full speed to intercept the propagating
-    curve point it aims at, solved exactly by :meth:`CurveOps.intercept_time`."""
+    curve point it aims at, solved exactly by :meth:`CurveOps.intercept_time`.
+
+    ``compiled`` (default) flies them in the compiled loop of :mod:`.serpentine_kernel`;
+    ``False`` in :func:`simulate_serpentines_reference`'s numpy loop, which the tests compare
+    it with (the two agree to rounding)."""
+    if not compiled:
+        return simulate_serpentines_reference(curves, specs, dtheta_rad=dtheta_rad,
+                                              max_cycles=max_cycles)
+    from .serpentine_kernel import run_serpentines
     ops = ops_for(curves)
-    L = len(specs)
-    if L == 0:
+    if len(specs) == 0:
         return []
+    z = _serpentine_inputs(ops, specs, dtheta_rad)
+    flat, _, _, times, pcts, nb, t_step, p_step, lkp0, lkp1 = ops.kernel_tables()
+    rows, counts, t_first, lanes, progress_end, s_idx = run_serpentines(
+        flat, times, pcts, nb, t_step, p_step, lkp0, lkp1, z['sec'], z['nsec'], z['v'],
+        z['rad'], z['kap'], z['t_end'], z['t_beg'], z['prog'], z['a'], z['b'], z['x'],
+        z['y'], z['K'], int(max_cycles))
+    paths = np.split(rows, np.cumsum(counts)[:-1])
+    return _serpentine_results(paths, t_first, progress_end, s_idx, z['nsec'], lanes)
+
+
+def _serpentine_inputs(ops, specs, dtheta_rad):
+    """The specs as arrays (checked), and ``K``, the lane steps per sector."""
+    L = len(specs)
     sects = [np.asarray(sp.sectors_rad, float).reshape(-1, 2) for sp in specs]
     smax = max(sc.shape[0] for sc in sects)
     sec = np.zeros((L, smax, 2))
@@ -214,10 +235,37 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
     if np.any(kap <= 0) or np.any(rad <= 0):
         raise ValueError('SerpentineSpec: spacing and radius_m must be positive')
     K = max(1, int(math.ceil(float(np.max(sec[:, :, 1] - sec[:, :, 0])) / dtheta_rad - 1e-9)))
+    return {'sec': sec, 'nsec': nsec, 'v': v, 'rad': rad, 'kap': kap, 't_end': t_end,
+            't_beg': t_beg, 'prog': prog, 'a': a, 'b': b, 'K': K,
+            'x': np.array([float(sp.start_xy[0]) for sp in specs]),
+            'y': np.array([float(sp.start_xy[1]) for sp in specs])}
+
+
+def _serpentine_results(paths, t_first, progress_end, s_idx, nsec, lanes):
+    out = []
+    for i, path in enumerate(paths):
+        pth = _strictly_timed(path)
+        pr = float(progress_end[i]) if np.isfinite(progress_end[i]) else float(
+            s_idx[i] / nsec[i])
+        out.append(SerpentineResult(Trajectory(pth[:, 0], pth[:, 1:3]), float(t_first[i]),
+                                    pr, int(lanes[i]), pth))
+    return out
+
+
+def simulate_serpentines_reference(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
+                                   max_cycles: int = 100_000) -> list[SerpentineResult]:
+    """:func:`simulate_serpentines` in numpy, vectorised over the specs, which advance in
+    lockstep, one lane per cycle (the reference of the compiled loop)."""
+    ops = ops_for(curves)
+    L = len(specs)
+    if L == 0:
+        return []
+    z = _serpentine_inputs(ops, specs, dtheta_rad)
+    sec, nsec, v, rad, kap = z['sec'], z['nsec'], z['v'], z['rad'], z['kap']
+    t_end, t_beg, prog, a, b, K = z['t_end'], z['t_beg'], z['prog'], z['a'], z['b'], z['K']
     frac_k = np.arange(K + 1) / K
     rows_ = np.arange(L)
-    x = np.array([float(sp.start_xy[0]) for sp in specs])
-    y = np.array([float(sp.start_xy[1]) for sp in specs])
+    x, y = z['x'].copy(), z['y'].copy()
     t = t_beg.copy()
     s_idx = np.zeros(L, np.intp)
     lo, hi = sec[:, 0, 0].copy(), sec[:, 0, 1].copy()
@@ -341,19 +389,12 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
         if done.any():
             finish(A_[done])
         active = A_[~done]
-    out = []
     rows_i = np.concatenate(rec_i)
     rows = np.concatenate(rec_rows)
     order = np.argsort(rows_i, kind='stable')
     counts = np.bincount(rows_i, minlength=L)
     paths = np.split(rows[order], np.cumsum(counts)[:-1])
-    for i in range(L):
-        pth = _strictly_timed(paths[i])
-        pr = float(progress_end[i]) if np.isfinite(progress_end[i]) else float(
-            s_idx[i] / nsec[i])
-        out.append(SerpentineResult(Trajectory(pth[:, 0], pth[:, 1:3]), float(t_first[i]),
-                                    pr, int(lanes[i]), pth))
-    return out
+    return _serpentine_results(paths, t_first, progress_end, s_idx, nsec, lanes)
 
 
 def _strictly_timed(rows):
