@@ -197,9 +197,11 @@ def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
     assert fewer >= 20  # it searched fewer cells than Dijkstra nearly every time
 
 
-def test_shortcut_tested_in_batches_is_the_shortcut_of_all_candidates(monkeypatch):
+def test_shortcut_tested_in_batches_or_compiled_is_the_shortcut_of_all_candidates(
+        monkeypatch):
     """Testing a jump's candidates from the farthest in batches, stopping at the first that
-    passes, gives the vertices and times of testing them all at once."""
+    passes, gives the vertices and times of testing them all at once; so does the compiled
+    loop, which tests them one by one (to rounding), also when it stops at ``until_s``."""
     import wisar_coordinator.planning.gridpath as gp
     ter = _rough_terrain(seed=11)
     rng = np.random.default_rng(5)
@@ -216,14 +218,46 @@ def test_shortcut_tested_in_batches_is_the_shortcut_of_all_candidates(monkeypatc
         except ValueError:
             continue
         monkeypatch.setattr(gp, 'SHORTCUT_BATCH', 1 << 30)  # one batch: all at once
-        xy1, dt1 = g.shortcut(raw_xy, raw_dt)
+        xy1, dt1 = g.shortcut_reference(raw_xy, raw_dt)
         monkeypatch.setattr(gp, 'SHORTCUT_BATCH', 1)
-        xy2, dt2 = g.shortcut(raw_xy, raw_dt)
+        xy2, dt2 = g.shortcut_reference(raw_xy, raw_dt)
         monkeypatch.undo()
         assert_array_equal(xy2, xy1)
         assert_array_equal(dt2, dt1)
+        xy3, dt3 = g.shortcut(raw_xy, raw_dt)
+        assert_array_equal(xy3, xy1)  # the same vertices of the path
+        assert_allclose(dt3, dt1, rtol=1e-12)
+        until = float(raw_dt[raw_dt.size // 3])
+        xy4, dt4 = g.shortcut(raw_xy, raw_dt, until)
+        xy5, dt5 = g.shortcut_reference(raw_xy, raw_dt, until)
+        assert_array_equal(xy4, xy5)
+        assert_allclose(dt4, dt5, rtol=1e-12)
         checked += xy1.shape[0] > 2
     assert checked >= 5
+    # a hand-made path whose legs cross an obstacle cell: the next vertex is taken anyway,
+    # at the path's own time
+    z = np.zeros((10, 10), bool)
+    wall = z.copy()
+    wall[4:6, 5] = True
+    t = Terrain((0.0, 0.0), 20.0, np.zeros((10, 10)), z, wall)
+    g = GridPlanner(t, 2.0, t.extent)
+    raw_xy = np.array([[90.0, 90.0], [130.0, 90.0], [150.0, 110.0], [170.0, 90.0]])
+    raw_dt = np.array([0.0, 30.0, 45.0, 60.0])
+    xy1, dt1 = g.shortcut_reference(raw_xy, raw_dt)
+    xy3, dt3 = g.shortcut(raw_xy, raw_dt)
+    assert_array_equal(xy3, xy1)
+    assert_allclose(dt3, dt1, rtol=1e-12)
+    assert dt1[1] == 30.0  # the blocked first leg kept its own time
+    # without obstacles (no leg is ever blocked) and on flat ground
+    for t in (Terrain(ter.origin_xy, ter.resolution_m, ter.elevation_m, ter.trees,
+                      np.zeros(ter.shape, bool)), Terrain.flat(2000.0, 20.0)):
+        g = GridPlanner(t, 3.0, t.extent)
+        raw_xy, raw_dt = g.path(g.centre(3), g.centre(g.shape[0] * g.shape[1] - 7),
+                                smooth=False)
+        xy1, dt1 = g.shortcut_reference(raw_xy, raw_dt)
+        xy3, dt3 = g.shortcut(raw_xy, raw_dt)
+        assert_array_equal(xy3, xy1)
+        assert_allclose(dt3, dt1, rtol=1e-12)
 
 
 def test_batched_ugvs_and_deterministic(circles):

@@ -87,6 +87,7 @@ class GridPlanner:
         # straight-line bound exceed an edge's cost
         self._inv_fastest = (1.0 - 1e-9) / fastest if fastest > 0 else 0.0
         self._centres = None
+        self._obstacles = None
         self._runs: dict = {}
 
     # ------------------------------------------------------------------ cells
@@ -208,6 +209,23 @@ class GridPlanner:
         return xy, dt
 
     def shortcut(self, xy, dt, until_s: float = np.inf):
+        """:meth:`shortcut_reference` (see there) in the compiled loop of
+        :mod:`.shortcut_kernel`, which tests the candidates one by one, from the farthest,
+        with the same samples: the same kept vertices and times, to rounding."""
+        from wisar_msgs_py import terrain as T
+
+        from .shortcut_kernel import shortcut
+        ter = self.terrain
+        ny, nx = ter.shape
+        if self._obstacles is None:  # a writable copy: numba compiles read-only arrays apart
+            self._obstacles = np.array(ter.obstacles.reshape(-1))
+        return shortcut(np.ascontiguousarray(xy, float), np.ascontiguousarray(dt, float),
+                        float(until_s), self.speed, ter._gx, ter._gy, self._obstacles,
+                        ter.has_obstacles, ter.origin_xy[0], ter.origin_xy[1],
+                        float(ter.resolution_m), nx, ny, T.UGV_UPHILL_K, T.UGV_DOWNHILL_K,
+                        T.UGV_SAFE_DESCENT, T.UGV_MIN_FACTOR)
+
+    def shortcut_reference(self, xy, dt, until_s: float = np.inf):
         """Greedy line-of-sight shortening of a timed path: from each kept vertex jump to the
         farthest later vertex whose straight leg is obstacle-free and takes no longer
         (:func:`segment_time`) than the path it replaces.  It stops at the first kept vertex
