@@ -352,6 +352,45 @@ def test_plans_respect_speeds_and_obstacles(curves):
         assert_allclose(tr.xy[0], pos[name])
 
 
+def test_a_re_plan_on_the_same_curves_takes_on_the_plans_model_samples(curves):
+    """A lost-vehicle re-plan (the same curves) carries on the samples of the plan it
+    replaces, from its own start on: the same paths at the same times, the first row
+    interpolated at a start between two sample times.  A re-plan after a clue (the curves
+    moved) or with other sample settings, or without the plan replaced, draws fresh ones."""
+    sc = _scenario()
+    plan = plan_team(sc, curves, None, options=FAST)
+    ev0 = plan.state.ev
+    assert plan.info['samples'] == 'fresh' and ev0.n == FAST.samples
+    pos = {'uav_1': (1200.0, -300.0), 'ugv_2': (-400.0, 900.0)}
+    for t in (4200.0, 4205.0):  # on a sample time, and between two
+        re = plan_team(sc, curves, None, t_start_s=t, positions=pos,
+                       vehicles=['uav_1', 'ugv_2'], options=FAST, previous=plan)
+        assert re.success and re.info['samples'] == 'carried'
+        ev = re.state.ev
+        later = ev0.times > t + 1e-9
+        assert ev.times[0] == t
+        assert_array_equal(ev.times[1:], ev0.times[later])
+        assert_array_equal(ev.xy[:, 1:], ev0.xy[:, later])
+        k = int(np.searchsorted(ev0.times, t))
+        if ev0.times[k] == t:
+            assert_array_equal(ev.xy[:, 0], ev0.xy[:, k])
+        else:  # halfway: the mean of the two sample times around it
+            assert_allclose(ev.xy[:, 0], 0.5 * (ev0.xy[:, k - 1] + ev0.xy[:, k]), atol=1e-9)
+    # the re-plan's own plan carries them on again
+    again = plan_team(sc, curves, None, t_start_s=4400.0, positions=pos,
+                      vehicles=['uav_1', 'ugv_2'], options=FAST, previous=re)
+    assert again.info['samples'] == 'carried'
+    moved = curves.with_origin((300.0, -200.0), 0.0)
+    other = dataclasses.replace(FAST, samples=150)
+    for kw in ({'previous': None}, {'previous': plan, 'options': other},
+               {'previous': plan, 'curves': moved}):
+        args = {'options': FAST, 'curves': curves, **kw}
+        c = args.pop('curves')
+        re = plan_team(sc, c, None, t_start_s=4200.0, positions=pos,
+                       vehicles=['uav_1', 'ugv_2'], **args)
+        assert re.info['samples'] == 'fresh', kw
+
+
 def test_finds_more_than_the_paper_method_on_fixed_targets():
     """Common random numbers: the same 300 targets, the mission engine, Table 1's search."""
     from wisar_coordinator.context import MissionContext

@@ -19,9 +19,8 @@ def _am2(*args, **kwargs):
     return plan_am2(*args, **kwargs)
 
 
-def _plus(*args, previous=None, **kwargs):
+def _plus(*args, **kwargs):
     from .plus import plan_plus
-    # (proposed_plus carries nothing across a re-plan: the plan replaced is not passed on.)
     return plan_plus(*args, **kwargs)
 
 
