@@ -45,11 +45,21 @@ def _check(cost):
 
 
 def _perfect(admissible) -> np.ndarray | None:
-    """A matching of every row (rows <= cols) on the admissible edges, or None."""
+    """A matching of every row (rows <= cols) on the admissible edges, or None.  A row
+    without an admissible edge answers at once; otherwise the graph goes to scipy's
+    matching as CSR arrays built from the mask's nonzeros (the dense constructor's checks
+    cost ten times the matching on the planners' small matrices)."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import maximum_bipartite_matching
 
-    m = maximum_bipartite_matching(csr_matrix(admissible.astype(np.int8)), perm_type='column')
+    per_row = admissible.sum(axis=1)
+    if not per_row.all():
+        return None
+    indptr = np.zeros(admissible.shape[0] + 1, np.int32)
+    np.cumsum(per_row, out=indptr[1:])
+    cols = np.nonzero(admissible)[1].astype(np.int32)  # row by row, columns ascending
+    graph = csr_matrix((np.ones(cols.size, np.int8), cols, indptr), shape=admissible.shape)
+    m = maximum_bipartite_matching(graph, perm_type='column')
     return m if np.all(m >= 0) else None
 
 
@@ -81,7 +91,15 @@ def bottleneck_assignment(cost) -> AssignmentResult:
     if early is not None:
         return early
     values = np.unique(c[np.isfinite(c)])
-    lo, hi = 0, values.size - 1  # the answer is values[k] for the smallest feasible k
+    # The answer is values[k] for the smallest feasible k.  No threshold below the largest
+    # of the rows' least costs (and, when square, of the columns') leaves every row (every
+    # column) an edge, so the search starts there, and tries that bound first.
+    bound = np.max(np.min(c, axis=1))
+    if n == m:
+        bound = max(bound, np.max(np.min(c, axis=0)))
+    lo, hi = int(np.searchsorted(values, bound)), values.size - 1
+    if lo < hi and _perfect(c <= values[lo]) is not None:
+        hi = lo
     while lo < hi:
         mid = (lo + hi) // 2
         if _perfect(c <= values[mid]) is not None:
