@@ -237,6 +237,65 @@ def test_recorder_places_a_late_clock_by_when_it_was_published(ros_context, ros_
 
 
 @pytest.mark.ros
+def test_recorder_holds_messages_back_while_a_clock_is_missing(ros_context, tmp_path,
+                                                                monkeypatch):
+    """A /clock the transport lost and sends again seconds later (the /clocks after it
+    already in): the messages published after the /clock before the gap wait for it, however
+    long ago they were published, and are logged at its time; a gap that lasts
+    CLOCK_GAP_WAIT_S is given up, with a warning, and the messages go on."""
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from wisar_sim import recorder_node as R
+
+    rec = R.RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('bag_dir', value=str(tmp_path / 'bag'))])
+    sub_of = dict((s.name, sub) for s, sub in rec.subs)
+    s = 10 ** 9  # publication times in seconds of the wall clock
+
+    def clock(t, seq):
+        c = Clock()
+        c.clock = C.to_stamp(8000.0 + t)
+        return serialize_message(c), {'source_timestamp': int(t * s), 'received_timestamp':
+                                      int(t * s) + 1, 'publication_sequence_number': seq}
+
+    def pose(x, t):
+        return b'pose %d' % x, {'source_timestamp': int(t * s), 'received_timestamp':
+                                int(t * s) + 1, 'publication_sequence_number': x + 1}
+
+    written = []
+    monkeypatch.setattr(rec.bag, 'write',
+                        lambda topic, t, data, sequence=0: written.append((data, t)))
+    polls = [{T.CLOCK: [clock(0, 1), clock(1, 2), clock(3, 4), clock(4, 5)],  # 3: missing
+              '/uav_1/pose': [pose(0, 0.5), pose(1, 1.5), pose(2, 2.5), pose(3, 3.5)]},
+             {}, {T.CLOCK: [clock(2, 3)]}, {}]
+    logged = {}
+    for k, arrived in enumerate(polls):
+        taken = {id(sub_of[t]): msgs for t, msgs in arrived.items()}
+        monkeypatch.setattr(R, 'take_messages', lambda sub: taken.pop(id(sub), []))
+        rec.take_all()
+        rec.flush(rec.watermark(100 * s))  # long after every publication
+        logged = dict((d, t) for d, t in written)
+        if k == 1:  # /clock 3 is still missing: nothing published after /clock 2 goes
+            assert sorted(d for d in logged if d.startswith(b'pose')) == [b'pose 0']
+            assert sorted(t for d, t in logged.items() if not d.startswith(b'pose')) == [
+                C.stamp_ns(8000.0), C.stamp_ns(8001.0)]
+    assert [logged[b'pose %d' % x] for x in range(4)] == [
+        C.stamp_ns(8000.0), C.stamp_ns(8001.0), C.stamp_ns(8002.0), C.stamp_ns(8003.0)]
+    # a /clock that never comes: held for CLOCK_GAP_WAIT_S, then given up
+    monkeypatch.setattr(R, 'CLOCK_GAP_WAIT_S', 0.0)
+    written.clear()
+    taken = {id(sub_of[T.CLOCK]): [clock(5, 6), clock(7, 8)],
+             id(sub_of['/uav_1/pose']): [pose(9, 6.5)]}
+    monkeypatch.setattr(R, 'take_messages', lambda sub: taken.pop(id(sub), []))
+    rec.take_all()
+    rec.flush(rec.watermark(100 * s))
+    assert (b'pose 9', C.stamp_ns(8005.0)) in written
+    assert 'clock_gap' in rec._warned
+    rec.destroy_node()
+
+
+@pytest.mark.ros
 def test_recorder_counts_a_poll_that_filled_a_queue(ros_context, ros_executor, ros_node,
                                                     tmp_path, monkeypatch):
     """Each subscription keeps RECORD_DEPTH samples (KEEP_LAST): a burst longer than that

@@ -16,7 +16,9 @@ message arrives).  Messages from different writers reach the recorder by differe
 with different delays, and on a loaded machine either a ``/clock`` or a pose has been seen to
 come in steps after the other: by publication times, neither the paths nor the recorder's
 own scheduling move the log times.  A message is written :data:`SETTLE_NS` after it was
-published, in the order of publication.  Messages published before the first ``/clock`` are
+published, in the order of publication, and not before every /clock published before it is
+in: a gap in the /clocks' sequence numbers (a sample the transport lost and sends again)
+holds the messages after it back (:data:`CLOCK_GAP_WAIT_S`).  Messages published before the first ``/clock`` are
 logged at the scenario's start (and so each ``/clock`` at its own time).
 
 Nothing is dropped in lockstep: the recorder reports ``ready`` in its heartbeat (``/recorder/
@@ -71,6 +73,12 @@ ONCE_TRIES = 3
 #: that every /clock published before it has been taken (a /clock has been seen to reach the
 #: recorder three steps, about 0.1 s, after the poses of the next steps).
 SETTLE_NS = 1_000_000_000
+#: A /clock can come far later than that: a sample the shared-memory transport lost is sent
+#: again at the writer's next heartbeat (Fast DDS: every 3 s), and the /clocks after it come
+#: in meanwhile.  Such a gap in the /clocks' sequence numbers holds back the messages
+#: published after the last /clock before it, until the missing one is in; after this many
+#: seconds the recorder gives up on it (with a warning) and goes on.
+CLOCK_GAP_WAIT_S = 10.0
 
 
 def _ignore(msg) -> None:  # never called: the executor does not run PolledGroup
@@ -117,6 +125,10 @@ class RecorderNode(TeamNode):
         self._pending: list = []  # (published_ns, sub index, cdr, sequence)
         self._clock_pub: list[int] = []  # publication times of /clock messages (sorted)
         self._clock_sim: list[int] = []  # and their times
+        self._clock_next = None  # the sequence number after the /clocks taken without a gap
+        self._clock_done_ns = 0  # publication time of the last of those
+        self._clock_ahead: dict = {}  # sequence number -> publication time, past a gap
+        self._gap_since = None  # monotonic time the gap was first seen
         self.stats = {'polls': 0, 'poll_s': 0.0, 'take_s': 0.0, 'write_s': 0.0}
         self.possible_drops: dict[str, int] = {}  # topic -> polls that filled its queue
         self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
@@ -197,11 +209,47 @@ class RecorderNode(TeamNode):
                     j = bisect.bisect_right(self._clock_pub, sent)
                     self._clock_pub.insert(j, sent)
                     self._clock_sim.insert(j, clock_ns(data))
+                    self._clock_seen(info.get('publication_sequence_number') or 0, sent)
                 elif self.once:
                     self.once.received(self.subs[i][0].name)
                 pending.append((sent, i, data, info['publication_sequence_number']))
                 n += 1
         return n
+
+    def _clock_seen(self, seq: int, sent: int) -> None:
+        """Account a /clock by its sequence number (see :data:`CLOCK_GAP_WAIT_S`)."""
+        if self._clock_next is None:
+            self._clock_next = seq
+        if seq < self._clock_next:  # one given up on, or an rmw without sequence numbers
+            return
+        self._clock_ahead[seq] = sent
+        self._close_gap()
+
+    def _close_gap(self) -> None:
+        while self._clock_next in self._clock_ahead:
+            self._clock_done_ns = max(self._clock_done_ns,
+                                      self._clock_ahead.pop(self._clock_next))
+            self._clock_next += 1
+        if not self._clock_ahead:
+            self._gap_since = None
+        elif self._gap_since is None:
+            self._gap_since = time.monotonic()
+
+    def watermark(self, now_ns: int) -> int:
+        """Messages published at or before this time (ns) may be written: :data:`SETTLE_NS`
+        ago, and not past a gap in the /clocks (unless it has lasted
+        :data:`CLOCK_GAP_WAIT_S`: then the missing ones are given up)."""
+        mark = now_ns - SETTLE_NS
+        if self._clock_ahead:
+            if time.monotonic() - self._gap_since < CLOCK_GAP_WAIT_S:
+                return min(mark, self._clock_done_ns)
+            missing = min(self._clock_ahead) - self._clock_next
+            self.warn_throttled('clock_gap', f'{missing} /clock message(s) did not come in '
+                                f'{CLOCK_GAP_WAIT_S:g} s: the messages after them are logged '
+                                f'at the /clock before')
+            self._clock_next = min(self._clock_ahead)
+            self._close_gap()
+        return mark
 
     def _sim_ns(self, sent: int) -> int:
         """The time of the latest /clock published at or before ``sent``."""
@@ -228,7 +276,7 @@ class RecorderNode(TeamNode):
         t0 = time.thread_time()
         self.take_all()
         t1 = time.thread_time()
-        self.flush(time.time_ns() - SETTLE_NS)
+        self.flush(self.watermark(time.time_ns()))
         t2 = time.thread_time()
         st = self.stats
         st['polls'] += 1
