@@ -244,8 +244,8 @@ def make():
 
     def work():
         if sys.argv[1] == 'busy':
-            print('computing', flush=True)
-            try:
+            try:  # (said inside: a SIGINT right after the line must land in the try)
+                print('computing', flush=True)
                 while True:  # a long computation of ours
                     sum(range(1000))
             except KeyboardInterrupt:

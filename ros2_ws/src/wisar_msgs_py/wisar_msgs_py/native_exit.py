@@ -83,15 +83,18 @@ class NativeExit:
                 faulthandler.dump_traceback_later(seconds, exit=True, file=sys.stderr)
                 return
             faulthandler.dump_traceback_later(dump_in, exit=False, file=sys.stderr)
-            if self._timer is not None and self._status != int(status):
-                self._delete()
-            if self._timer is None:
-                self._create(int(status))
-            whole = int(seconds)
-            spec = _Itimerspec(_Timespec(0, 0),
-                               _Timespec(whole, int((seconds - whole) * 1e9)))
-            if self._libc.timer_settime(self._timer, 0, ctypes.byref(spec), None) != 0:
-                raise OSError(ctypes.get_errno(), 'timer_settime failed')
+            try:
+                if self._timer is not None and self._status != int(status):
+                    self._delete()
+                if self._timer is None:
+                    self._create(int(status))
+                whole = int(seconds)
+                spec = _Itimerspec(_Timespec(0, 0),
+                                   _Timespec(whole, int((seconds - whole) * 1e9)))
+                if self._libc.timer_settime(self._timer, 0, ctypes.byref(spec), None) != 0:
+                    raise OSError(ctypes.get_errno(), 'timer_settime failed')
+            except OSError:  # no timer to be had: faulthandler's exit (status 1) instead
+                faulthandler.dump_traceback_later(seconds, exit=True, file=sys.stderr)
 
     def disarm(self) -> None:
         with self._lock:
