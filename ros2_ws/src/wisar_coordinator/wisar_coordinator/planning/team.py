@@ -62,7 +62,8 @@ class TeamPlan:
     ``ugv_curves_pct``: UGV name -> curve percentile (both empty for the baselines);
     ``info``: method-specific figures (timings, metrics, per-vehicle messages, plain data);
     ``state``: what a re-plan of the method carries on from this plan (given it as
-    ``previous``; AM-2: its particle belief), None for the others."""
+    ``previous``; AM-2: its particle belief; ``proposed_plus``: its model samples), None for
+    the others."""
 
     method: str
     t_start_s: float
@@ -316,7 +317,8 @@ def plan_team(scenario, curves, terrain, *, method=None, t_start_s=None, positio
     ``vehicles``: names of the vehicles to plan (default all); ``rng``: the planners'
     random stream (default: from the scenario's seed); ``options``: a
     :class:`TeamPlanOptions`; ``previous``: the plan a re-plan replaces, whose
-    :attr:`TeamPlan.state` the method may carry on (AM-2 keeps its belief)."""
+    :attr:`TeamPlan.state` the method may carry on (AM-2 keeps its belief,
+    ``proposed_plus`` its model samples)."""
     from . import METHODS
 
     method = scenario.method if method is None else method
