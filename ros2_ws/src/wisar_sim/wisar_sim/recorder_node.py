@@ -248,6 +248,7 @@ class RecorderNode(TeamNode):
                                 f'{CLOCK_GAP_WAIT_S:g} s: the messages after them are logged '
                                 f'at the /clock before')
             self._clock_next = min(self._clock_ahead)
+            self._gap_since = None  # a further gap gets a wait of its own
             self._close_gap()
         return mark
 
