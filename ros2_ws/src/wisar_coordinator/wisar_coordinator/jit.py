@@ -2,8 +2,8 @@
 
 The compiled kernels (:mod:`.planning.sweep_kernel`, :mod:`.contact_kernel`: the bulk
 detection check and the plan scorer's UAV sightings; :mod:`.planning.astar_kernel`: the
-grid's goal-directed search; :mod:`.planning.serpentine_kernel`: ``proposed_plus``'s UAV
-serpentines) use
+grid's goal-directed search; :mod:`.planning.shortcut_kernel`: its paths' shortening;
+:mod:`.planning.serpentine_kernel`: ``proposed_plus``'s UAV serpentines) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
 docs/planners.md, "Re-plan cost") and writes the machine code beside the source, in
 ``__pycache__``; every later process loads it.  numba falls back to a per-user folder when
