@@ -11,7 +11,7 @@ from wisar_coordinator.planning.gridpath import GridPlanner
 from wisar_coordinator.planning.ugv import (UgvCurveOptions, balance_counts, curve_slots,
                                             mid_quantiles, plan_ugv_curve, plan_ugv_curves,
                                             ugvs_per_curve)
-from wisar_msgs_py.terrain import Terrain
+from wisar_msgs_py.terrain import Terrain, ugv_slope_factor
 
 
 @pytest.fixture(scope='module')
@@ -102,6 +102,44 @@ def test_detour_round_an_obstacle(circles):
     away = (t < d0 - 1) | (t > d1 + 1)
     assert np.all(dev[away] <= np.maximum(5.0, 0.01 * rc[away]))
     assert dev[~away].max() > 100  # it did go round
+
+
+def test_grid_edges_cost_their_travel_time_by_hand():
+    """Every edge of the grid costs its length over the UGV's speed times eq. 17's factor for
+    the slope along the edge, worked out here from the plane's own coefficients; no edge
+    enters the obstacle cell or cuts past its corners.  The window sticks out of the terrain
+    on the west and south, where the ground is flat and open."""
+    from scipy.sparse import find
+
+    a, b, res, speed = 0.08, -0.05, 10.0, 3.0
+    n = 30
+    x0 = -n * res / 2
+    xs = x0 + (np.arange(n) + 0.5) * res
+    z = a * xs[None, :] + b * xs[:, None]
+    obst = np.zeros((n, n), bool)
+    obst[12, 20] = True  # x in [50, 60), y in [-30, -20): centre (55, -25)
+    ter = Terrain((x0, x0), res, z, np.zeros((n, n), bool), obst)
+    g = GridPlanner(ter, speed, (-200.0, 140.0, -190.0, 130.0))
+    src, dst, w = find(g.graph)
+    p, q = g.centre(src), g.centre(dst)
+    d = q - p
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    inside = (p[:, 0] > x0) & (p[:, 1] > x0)  # the edge starts on the terrain's grid
+    slope = np.where(inside, a * np.cos(heading) + b * np.sin(heading), 0.0)
+    assert_allclose(w, np.hypot(d[:, 0], d[:, 1]) / (speed * ugv_slope_factor(slope)),
+                    rtol=1e-12)
+    assert (~inside).sum() > 100 and np.ptp(slope) > 0.1  # both kinds of ground were checked
+    assert ter.traversable(p).all() and ter.traversable(q).all()
+    assert g.blocked.sum() == 1 and not g.free(np.array([55.0, -25.0]))
+
+    def edge(p0, p1):
+        return g.graph[int(g.cell_of(np.array(p0))[0]), int(g.cell_of(np.array(p1))[0])]
+
+    assert edge((45.0, -25.0), (55.0, -15.0)) == 0  # past the obstacle's north-west corner
+    assert edge((55.0, -35.0), (65.0, -25.0)) == 0  # past its south-east corner
+    assert edge((45.0, -25.0), (55.0, -25.0)) == 0  # into it
+    assert edge((45.0, -45.0), (55.0, -35.0)) > 0  # clear of it
+    assert edge((45.0, -15.0), (55.0, -15.0)) > 0
 
 
 def test_grid_shortest_path_is_dijkstra():

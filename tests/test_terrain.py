@@ -66,6 +66,19 @@ def test_ugv_speed_factor_by_hand():
     assert t.ugv_speed_factor([155.0, -145.0], 0.0) == 0.0  # inside the obstacle
 
 
+def test_ugv_speed_factors_are_the_factor_along_each_heading():
+    t = plane()
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-300.0, 300.0, (40, 7, 2))  # some outside the grid
+    xy[0, 0] = (155.0, -145.0)  # in the obstacle
+    hs = [0.0, math.pi / 4, 2.0, -math.pi / 2, math.pi]
+    many = t.ugv_speed_factors(xy, hs)
+    assert len(many) == len(hs)
+    for h, f in zip(hs, many):
+        np.testing.assert_array_equal(f, t.ugv_speed_factor(xy, h))
+    assert many[0][0, 0] == 0.0 and np.unique(np.round(many[0], 9)).size == 3  # 0, uphill, flat
+
+
 def test_traversable_and_visible():
     t = plane()
     pts = np.array([[155.0, -145.0], [150.0, -150.0], [159.99, -140.01], [160.0, -145.0],

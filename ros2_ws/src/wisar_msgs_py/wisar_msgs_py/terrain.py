@@ -195,8 +195,19 @@ class Terrain:
 
     def ugv_speed_factor(self, xy, heading_rad):
         """UGV speed factor from the slope along its heading (eq. 17); 0 inside obstacles."""
-        f = ugv_slope_factor(self.slope_along(xy, heading_rad))
-        return np.where(self.traversable(xy), f, 0.0)
+        return self._ugv_factor(self.gradient(xy), self.traversable(xy), heading_rad)
+
+    def ugv_speed_factors(self, xy, headings_rad):
+        """:meth:`ugv_speed_factor` of the points ``xy`` along each of ``headings_rad``, with
+        one look-up of their cells for all: a list of arrays of shape ``xy.shape[:-1]``."""
+        g, ok = self.gradient(xy), self.traversable(xy)
+        return [self._ugv_factor(g, ok, h) for h in headings_rad]
+
+    @staticmethod
+    def _ugv_factor(grad, traversable, heading_rad):
+        h = np.asarray(heading_rad, dtype=float)
+        f = ugv_slope_factor(grad[..., 0] * np.cos(h) + grad[..., 1] * np.sin(h))
+        return np.where(traversable, f, 0.0)
 
     # ---------------------------------------------------------------- construction and files
     @staticmethod

@@ -47,8 +47,13 @@ class GridPlanner:
         centres = np.stack([cx, cy], axis=-1)
         # A cell is blocked if any terrain cell it overlaps is an obstacle.
         sub = max(1, int(math.ceil(res / terrain.resolution_m)))
+        # The speed factor of every cell along each of the eight headings, from one look-up
+        # of the cells' slopes and obstacles.
+        factors = terrain.ugv_speed_factors(centres, [math.atan2(dy, dx) for dy, dx in _DIRS])
         blocked = np.zeros((ny, nx), bool)
-        if terrain.has_obstacles:
+        if terrain.has_obstacles and sub == 1:
+            blocked = factors[0] == 0.0  # one terrain cell per cell: 0 exactly where blocked
+        elif terrain.has_obstacles:
             offs = (np.arange(sub) + 0.5) / sub - 0.5
             for a in offs:
                 for b in offs:
@@ -58,7 +63,7 @@ class GridPlanner:
         idx = np.arange(ny * nx).reshape(ny, nx)
         rows, cols, w = [], [], []
         fastest = 0.0  # the fastest speed of any edge (m/s), for A*'s lower bound
-        for dy, dx in _DIRS:
+        for (dy, dx), f_all in zip(_DIRS, factors):
             ys_src = slice(max(0, -dy), ny - max(0, dy))
             xs_src = slice(max(0, -dx), nx - max(0, dx))
             ys_dst = slice(max(0, dy), ny - max(0, -dy))
@@ -70,8 +75,7 @@ class GridPlanner:
                 side1 = blocked[ys_dst, xs_b]  # (y + dy, x)
                 side2 = blocked[ys_a, xs_dst]  # (y, x + dx)
                 ok &= ~side1 & ~side2
-            heading = math.atan2(dy, dx)
-            f = terrain.ugv_speed_factor(centres[ys_src, xs_src], heading)
+            f = f_all[ys_src, xs_src]
             length = res * math.hypot(dx, dy)
             ok &= f > 0
             src = idx[ys_src, xs_src][ok]
