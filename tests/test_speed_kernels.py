@@ -81,6 +81,39 @@ def test_compiled_sweep_equals_the_numpy_reference(uniform, constraint):
         assert any(p[:, 5].any() for p in out[True, 'batch']['path'])  # eq. 14 did bind somewhere
 
 
+@pytest.mark.parametrize('uniform', [True, False])
+def test_compiled_radius_equals_the_numpy_reference(uniform):
+    from wisar_coordinator.planning.curveops import ops_for
+
+    rng = np.random.default_rng(40 + uniform)
+    for curves in (ragged_curves(rng, uniform=uniform),
+                   ragged_curves(rng, uniform=uniform, nt=1)):
+        ops = ops_for(curves)
+        t0, t1 = float(curves.times_s[0]), float(curves.times_s[-1])
+        n = 20000
+        th = np.concatenate([rng.uniform(-20.0, 20.0, n), rng.integers(-80, 80, 200) * ops.dth])
+        t = np.concatenate([rng.uniform(t0 - 300.0, t1 + 300.0, n), [np.inf, -np.inf],
+                            curves.times_s[rng.integers(0, curves.times_s.size, 198)]])
+        p = np.concatenate([rng.uniform(-10.0, 110.0, n), [np.inf, -np.inf],
+                            curves.percentiles[rng.integers(0, curves.percentiles.size, 198)]])
+        assert_array_equal(ops.radius(th, t, p), ops.radius_reference(th, t, p))
+        # broadcasting (as the planners' bearing scans call it) and a single point
+        a = ops.radius(th[:30, None], t[:30, None], p[None, :7])
+        assert a.shape == (30, 7)
+        assert_array_equal(a, ops.radius_reference(th[:30, None], t[:30, None], p[None, :7]))
+        assert ops.radius(1.0, t0, 50.0) == ops.radius_reference(1.0, t0, 50.0)
+        # at the table's nodes, the table's own value
+        i = rng.integers(0, curves.times_s.size, 50)
+        j = rng.integers(0, curves.percentiles.size, 50)
+        k = rng.integers(0, curves.bearings_rad.size, 50)
+        assert_allclose(ops.radius(curves.bearings_rad[k], curves.times_s[i],
+                                   curves.percentiles[j]), curves.radius_m[i, j, k],
+                        rtol=1e-12)
+        assert np.isnan(ops.radius(np.array([np.nan, np.inf, 1.0, 1.0]),
+                                   np.array([t0, t0, np.nan, t0]),
+                                   np.array([50.0, 50.0, 50.0, np.nan]))).all()
+
+
 def test_effort_at_the_limit_is_interpolated_within_the_last_step():
     curves = analytic_curves()
     lanes = random_lanes(np.random.default_rng(5), curves, 6)

@@ -1,7 +1,7 @@
 """Compiled loops: numba's ``njit`` with its on-disk cache, wherever the package is installed.
 
-The compiled kernels (:mod:`.planning.sweep_kernel`, :mod:`.contact_kernel`: the bulk
-detection check and the plan scorer's UAV sightings; :mod:`.planning.astar_kernel`: the
+The compiled kernels (:mod:`.planning.sweep_kernel`: the UAV sweeps and the curve table's
+radius look-up; :mod:`.contact_kernel`: the bulk detection check and the plan scorer's UAV sightings; :mod:`.planning.astar_kernel`: the
 grid's goal-directed search; :mod:`.planning.shortcut_kernel`: its paths' shortening;
 :mod:`.planning.serpentine_kernel`: ``proposed_plus``'s UAV serpentines) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
@@ -52,6 +52,7 @@ def warm():
 
     from .coverage import first_contacts
     from .curves import IsoCurves
+    from .planning.curveops import ops_for
     from .planning.plus import SerpentineSpec, simulate_serpentines
     from .planning.uav_range import EffortMap, LaneSpec, simulate_lanes
 
@@ -73,6 +74,7 @@ def warm():
                          e_end=one(40.0), C=one(1.0), speed=one(20.0), radius=one(2.0),
                          vt_max=one(0.5), emap=EffortMap([()]))
         simulate_lanes(curves, lanes, dtheta=0.1, t_limit=150.0, record=True)
+        ops_for(curves).radius(np.zeros(2), np.ones(2), np.ones(2))
         simulate_serpentines(curves, [SerpentineSpec((15.0, 0.0), 5.0, 60.0, 20.0, 2.0,
                                                      (0.0, 50.0), np.array([[0.0, 1.0]]))])
     xy = np.zeros((1, 3, 2))

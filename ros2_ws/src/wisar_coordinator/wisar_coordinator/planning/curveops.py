@@ -161,7 +161,24 @@ class CurveOps:
 
     # ------------------------------------------------------------------ queries
     def radius(self, theta, t, p):
-        """Radius (m) at bearing ``theta`` (rad), time ``t`` (s), percentile ``p``."""
+        """Radius (m) at bearing ``theta`` (rad), time ``t`` (s), percentile ``p`` (arrays that
+        broadcast together).  The compiled :func:`.sweep_kernel.radius_many`: the operations
+        of :meth:`radius_reference`, point by point (the same values bit for bit, without the
+        fixed cost of its ~25 numpy calls, which is all the cost for the few lanes of a
+        planner's step).  Times and percentiles outside the table are clamped to it; the
+        radius is NaN where ``theta`` is not finite or ``t`` or ``p`` is NaN."""
+        from .sweep_kernel import radius_many
+
+        th, tt, pp = np.broadcast_arrays(np.asarray(theta, float), np.asarray(t, float),
+                                         np.asarray(p, float))
+        out = np.empty(th.shape)
+        k = self.kernel_tables()
+        radius_many(k[0], k[3], k[4], k[5], self.dth, k[6], k[7], th.ravel(), tt.ravel(),
+                    pp.ravel(), out.reshape(-1))
+        return out if out.ndim else out[()]
+
+    def radius_reference(self, theta, t, p):
+        """:meth:`radius` in numpy (the tests compare the two)."""
         j, g = self._pidx(p)
         k, h = self._bidx(theta)
         i0, i1, f = self._tidx(t)

@@ -91,6 +91,18 @@ def _radius(flat, times, pcts, nb, dth, t_step, p_step, theta, t, p):
 
 
 @njit(cache=True)
+def radius_many(flat, times, pcts, nb, dth, t_step, p_step, theta, t, p, out):
+    """:func:`_radius` of each point of the 1-D arrays ``theta``, ``t``, ``p`` into ``out``
+    (:meth:`.curveops.CurveOps.radius`): NaN where ``theta`` is not finite or ``t`` or ``p``
+    is NaN (an infinite time or percentile is clamped to the table, as any other)."""
+    for m in range(out.size):
+        if math.isfinite(theta[m]) and not math.isnan(t[m]) and not math.isnan(p[m]):
+            out[m] = _radius(flat, times, pcts, nb, dth, t_step, p_step, theta[m], t[m], p[m])
+        else:
+            out[m] = np.nan
+
+
+@njit(cache=True)
 def _length(ltab, times, pcts, t_step, p_step, t, p):
     j, g = _pidx(pcts, p_step, p)
     i0, i1, f = _tidx(times, t_step, t)
