@@ -286,3 +286,41 @@ def test_am2_heads_for_the_belief_mass_it_can_cover(flat):
     late = tr.position_at(np.linspace(700.0, 900.0, 21))
     assert np.all(np.hypot(*(late - np.asarray(lkp)).T) < 900.0)
     assert plan.info['belief_mass_left'] < 0.9
+
+
+def test_a_proposed_re_plan_on_the_same_curves_takes_on_the_plans_model_samples(
+        curves, flat, monkeypatch):
+    """The paper's method scores eq. 15's curve count and the partition on model samples; a
+    re-plan on the same curves (a lost vehicle) scores on the plan's own samples from its
+    start on, without walking new ones; a re-plan on a clue's curves draws fresh ones."""
+    import wisar_coordinator.planning.team as team_mod
+    from wisar_coordinator.planning.evaluate import ModelSamples
+
+    sc = _scenario(n_uav=2, n_ugv=3)
+    plan = plan_team(sc, curves, flat, options=FAST)
+    assert plan.success and plan.info['samples'] == 'fresh'
+    assert isinstance(plan.state, ModelSamples) and plan.state.ev.n == FAST.samples
+    ev0 = plan.state.ev
+    pos = {'uav_2': (1500.0, 400.0), 'ugv_1': (-300.0, 700.0), 'ugv_3': (200.0, -900.0)}
+    fresh = plan_team(sc, curves, flat, t_start_s=3900.0, positions=pos, vehicles=list(pos),
+                      options=FAST)
+    assert fresh.info['samples'] == 'fresh'
+
+    def no_walk(*a, **k):
+        raise AssertionError('a re-plan on the same curves walked new samples')
+
+    monkeypatch.setattr(team_mod, 'eval_set', no_walk)
+    re = plan_team(sc, curves, flat, t_start_s=3900.0, positions=pos, vehicles=list(pos),
+                   options=FAST, previous=plan)
+    assert re.success and re.info['samples'] == 'carried'
+    later = ev0.times >= 3900.0 - 1e-9
+    assert_array_equal(re.state.ev.times, ev0.times[later])
+    assert_array_equal(re.state.ev.xy, ev0.xy[:, later])
+    for name, tr in re.trajectories.items():
+        assert tr.t_start == 3900.0 and tr.t_end == 4500.0
+        assert_allclose(tr.xy[0], pos[name])
+    monkeypatch.undo()
+    moved = curves.with_origin((300.0, -200.0), 0.0)
+    clue = plan_team(sc, moved, flat, t_start_s=3900.0, positions=pos, vehicles=list(pos),
+                     options=FAST, previous=plan)
+    assert clue.info['samples'] == 'fresh'

@@ -9,6 +9,7 @@ mission engine uses).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,3 +58,58 @@ def make_eval_set(model, terrain, curves, t_start_s: float, t_end_s: float, n: i
     visible = (np.ones(xy.shape[:2], bool) if terrain is None
                else np.asarray(terrain.visible_from_air(xy), bool))
     return EvalSet(times, xy, visible)
+
+
+@dataclass
+class ModelSamples:
+    """What a plan scored on model samples hands on to its re-plans (:attr:`TeamPlan.state`
+    of ``proposed`` and ``proposed_plus``): the samples (an :class:`EvalSet`) and where they
+    come from: ``origin`` ``(x, y, t)`` of their curves, and how many there are and how often
+    they are sampled."""
+
+    origin: tuple
+    samples: int
+    dt_s: float
+    ev: EvalSet
+
+    @classmethod
+    def of(cls, curves, options, ev: EvalSet) -> 'ModelSamples':
+        """The samples ``ev`` drawn on ``curves`` with ``options`` (``samples``,
+        ``eval_dt_s``)."""
+        return cls(_origin(curves), int(options.samples), float(options.eval_dt_s), ev)
+
+
+def _origin(curves) -> tuple:
+    return (float(curves.lkp[0]), float(curves.lkp[1]), float(curves.times_s[0]))
+
+
+def carried_samples(previous, curves, t0: float, t_end: float, terrain, options):
+    """The model samples of ``previous`` (the plan a re-plan at ``t0`` replaces) from ``t0``
+    on, if the re-plan may take them: its :class:`ModelSamples`, on curves with the same
+    origin (no clue since), as many samples on the same time step (``options.samples``,
+    ``options.eval_dt_s``), covering ``t0`` and ending at ``t_end``.  Their positions at
+    ``t0`` are interpolated between the two sample times around it (as the scorers
+    interpolate them anyway).  Else None: the re-plan draws fresh samples.  Drawing them
+    again would give the same distribution; taking them on saves the walk over the terrain,
+    a fifth of a re-plan."""
+    st = getattr(previous, 'state', None)
+    if not isinstance(st, ModelSamples):
+        return None
+    ts = st.ev.times
+    if (st.origin != _origin(curves) or st.samples != int(options.samples)
+            or not math.isclose(st.dt_s, float(options.eval_dt_s), rel_tol=1e-12)
+            or ts.size < 2 or not ts[0] <= t0 < ts[-1]
+            or not math.isclose(float(ts[-1]), float(t_end), rel_tol=0.0, abs_tol=1e-6)):
+        return None
+    k = int(np.searchsorted(ts, t0, side='right'))  # ts[k - 1] <= t0 < ts[k]
+    f = (t0 - ts[k - 1]) / (ts[k] - ts[k - 1])
+    xy0 = (1.0 - f) * st.ev.xy[:, k - 1] + f * st.ev.xy[:, k]
+    if f <= 1e-12:  # t0 is a sample time
+        times, xy, vis = ts[k - 1:], st.ev.xy[:, k - 1:], st.ev.visible[:, k - 1:]
+    else:
+        vis0 = (np.ones(xy0.shape[0], bool) if terrain is None
+                else np.asarray(terrain.visible_from_air(xy0), bool))
+        times = np.concatenate([[t0], ts[k:]])
+        xy = np.concatenate([xy0[:, None], st.ev.xy[:, k:]], axis=1)
+        vis = np.concatenate([vis0[:, None], st.ev.visible[:, k:]], axis=1)
+    return EvalSet(times, xy, vis)

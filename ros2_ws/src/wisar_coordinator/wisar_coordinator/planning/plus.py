@@ -58,6 +58,7 @@ import numpy as np
 from wisar_msgs_py.types import Trajectory
 
 from .curveops import TWO_PI, ops_for
+from .evaluate import ModelSamples, carried_samples
 from .team import TeamPlan, TeamPlanOptions, eval_set, fit_window, setup
 
 
@@ -889,52 +890,6 @@ def _band_ends(curves, a, t0, t_end, t_mid, sweep_m2_s, etas, min_band):
     return np.clip(b, a + min_band, 100.0)
 
 
-@dataclass
-class PlusSamples:
-    """What a ``proposed_plus`` plan hands on to its re-plans (:attr:`TeamPlan.state`): its
-    model samples (an :class:`~.evaluate.EvalSet`) and where they come from, ``origin``
-    ``(x, y, t)`` of their curves, and how many there are and how often they are sampled."""
-
-    origin: tuple
-    samples: int
-    dt_s: float
-    ev: object
-
-
-def carried_samples(previous, curves, t0: float, t_end: float, terrain, options):
-    """The model samples of ``previous`` (the plan a re-plan at ``t0`` replaces) from ``t0``
-    on, if the re-plan may take them: a ``proposed_plus`` plan's, on curves with the same
-    origin (no clue since), as many samples on the same time step, covering ``t0`` and
-    ending at ``t_end``.  Their positions at ``t0`` are interpolated between the two sample
-    times around it (as the scorer interpolates them anyway).  Else None: the re-plan draws
-    fresh samples.  Drawing them again would give the same distribution; taking them on
-    saves the walk over the terrain, a fifth of a re-plan."""
-    from .evaluate import EvalSet
-
-    st = getattr(previous, 'state', None)
-    if not isinstance(st, PlusSamples):
-        return None
-    origin = (float(curves.lkp[0]), float(curves.lkp[1]), float(curves.times_s[0]))
-    ts = st.ev.times
-    if (st.origin != origin or st.samples != int(options.samples)
-            or not math.isclose(st.dt_s, float(options.eval_dt_s), rel_tol=1e-12)
-            or ts.size < 2 or not ts[0] <= t0 < ts[-1]
-            or not math.isclose(float(ts[-1]), float(t_end), rel_tol=0.0, abs_tol=1e-6)):
-        return None
-    k = int(np.searchsorted(ts, t0, side='right'))  # ts[k - 1] <= t0 < ts[k]
-    f = (t0 - ts[k - 1]) / (ts[k] - ts[k - 1])
-    xy0 = (1.0 - f) * st.ev.xy[:, k - 1] + f * st.ev.xy[:, k]
-    if f <= 1e-12:  # t0 is a sample time
-        times, xy, vis = ts[k - 1:], st.ev.xy[:, k - 1:], st.ev.visible[:, k - 1:]
-    else:
-        vis0 = (np.ones(xy0.shape[0], bool) if terrain is None
-                else np.asarray(terrain.visible_from_air(xy0), bool))
-        times = np.concatenate([[t0], ts[k:]])
-        xy = np.concatenate([xy0[:, None], st.ev.xy[:, k:]], axis=1)
-        vis = np.concatenate([vis0[:, None], st.ev.visible[:, k:]], axis=1)
-    return EvalSet(times, xy, vis)
-
-
 def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
               rng=None, options=None, previous=None) -> TeamPlan:
     """Plan (or re-plan) the team by ``proposed_plus`` (see the module docstring).
@@ -1152,7 +1107,6 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     info['score'] = best['score']
     msg = 'ok' if ok else f'plans failed for {", ".join(failed)}: ' + '; '.join(
         info['messages'].get(n, '') for n in failed)
-    state = PlusSamples((float(curves.lkp[0]), float(curves.lkp[1]), float(curves.times_s[0])),
-                        int(o.samples), float(o.eval_dt_s), ev)
+    state = ModelSamples.of(curves, o, ev)
     return TeamPlan('proposed_plus', t0, t_end, trajectories, {}, ugv_curve, ok, msg, info,
                     state)

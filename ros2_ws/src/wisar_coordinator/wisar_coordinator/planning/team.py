@@ -62,8 +62,8 @@ class TeamPlan:
     ``ugv_curves_pct``: UGV name -> curve percentile (both empty for the baselines);
     ``info``: method-specific figures (timings, metrics, per-vehicle messages, plain data);
     ``state``: what a re-plan of the method carries on from this plan (given it as
-    ``previous``; AM-2: its particle belief; ``proposed_plus``: its model samples), None for
-    the others."""
+    ``previous``; AM-2: its particle belief; ``proposed`` and ``proposed_plus``: their model
+    samples, :class:`.evaluate.ModelSamples`), None for AM-1."""
 
     method: str
     t_start_s: float
@@ -163,8 +163,12 @@ def eval_set(scenario, curves, terrain, s: Setup):
 
 def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
                   rng=None, options=None, previous=None) -> TeamPlan:
-    """The paper's method (see the module docstring); it plans from the vehicles' positions
-    alone and takes nothing from ``previous``."""
+    """The paper's method (see the module docstring).  Its model samples (eq. 15's curve
+    count and the partition are scored on them) are the one thing it takes from
+    ``previous``, the plan a re-plan replaces: on the same curves (a lost or rejoined
+    vehicle) it carries them on (:func:`.evaluate.carried_samples`) instead of walking new
+    ones over the terrain."""
+    from .evaluate import ModelSamples, carried_samples
     from .partition import optimise_partition
     from .assignment import bottleneck_assignment
     from .ugv import (ApproachGrids, UgvCurveOptions, UgvSpec, assign_slots, counts_for,
@@ -188,7 +192,12 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
                                               f'{len(team.uav_ranges_pct)} fixed ranges: '
                                               f'the split is planned')
     need_eval = (not fixed_curves and ugvs) or (not fixed_ranges and len(s.uavs) > 1)
-    ev = eval_set(scenario, curves, terrain, s) if need_eval else None
+    ev = None
+    if need_eval:
+        ev = carried_samples(previous, curves, s.t0, s.t_end, terrain, o)
+        info['samples'] = 'fresh' if ev is None else 'carried'
+        if ev is None:
+            ev = eval_set(scenario, curves, terrain, s)
     info['timings_s']['samples'] = time.perf_counter() - clock
 
     # ---- UGVs
@@ -304,7 +313,7 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
     msg = 'ok' if ok else f'plans failed for {", ".join(failed)}: ' + '; '.join(
         info['messages'].get(n, '') for n in failed)
     return TeamPlan('proposed', s.t0, s.t_end, trajectories, uav_ranges, ugv_curve, ok, msg,
-                    info)
+                    info, None if ev is None else ModelSamples.of(curves, o, ev))
 
 
 def plan_team(scenario, curves, terrain, *, method=None, t_start_s=None, positions=None,
@@ -317,8 +326,8 @@ def plan_team(scenario, curves, terrain, *, method=None, t_start_s=None, positio
     ``vehicles``: names of the vehicles to plan (default all); ``rng``: the planners'
     random stream (default: from the scenario's seed); ``options``: a
     :class:`TeamPlanOptions`; ``previous``: the plan a re-plan replaces, whose
-    :attr:`TeamPlan.state` the method may carry on (AM-2 keeps its belief,
-    ``proposed_plus`` its model samples)."""
+    :attr:`TeamPlan.state` the method may carry on (AM-2 keeps its belief, ``proposed`` and
+    ``proposed_plus`` their model samples)."""
     from . import METHODS
 
     method = scenario.method if method is None else method
