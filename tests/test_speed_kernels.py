@@ -264,3 +264,48 @@ def test_numba_caches_in_the_project_cache_when_the_package_is_read_only(tmp_pat
     assert _numba_cache_dir(tmp_path, {}, deny_writes=False) == ('', '')
     mine = str(tmp_path / 'mine')
     assert _numba_cache_dir(tmp_path, {'NUMBA_CACHE_DIR': mine}, deny_writes=True) == (mine, mine)
+
+
+def test_am2_belief_drops_exactly_the_particles_a_footprint_swept():
+    """Every particle's swept time in an AM-2 plan's belief, worked out here by sampling each
+    decision step densely: the first step at whose end some vehicle's footprint has come
+    within its radius of the particle (both moving linearly over the step), where a UAV only
+    sees the particle outside the trees (judged at the end of the step nearer the contact).
+    Particles within 1 % of a radius, or with a contact near the step's middle, are left
+    out as too close to call by sampling."""
+    from engine_fixtures import context, small_scenario, tree_terrain
+
+    sc = small_scenario(uavs=2, ugvs=2, method='am2', start_s=3600, end_s=4200)
+    ctx = context(sc, terrain=tree_terrain(-3000.0, 200.0, -3000.0, 3000.0))
+    plan = ctx.team_plan('am2')
+    b = plan.state
+    spec = {v.name: v for v in ctx.vehicles}
+    names = list(plan.trajectories)
+    dec = b.times_s[b.times_s <= sc.end_s + 1e-9]
+    s = np.linspace(0.0, 1.0, 401)
+    want = np.full(b.paths.shape[0], np.inf)
+    unsure = np.zeros(b.paths.shape[0], bool)
+    for k in range(dec.size - 1):
+        ta, tb = dec[k], dec[k + 1]
+        p = b.paths[:, k][:, None] + s[None, :, None] * (b.paths[:, k + 1] - b.paths[:, k])[:, None]
+        for n in names:
+            tr = plan.trajectories[n]
+            a = tr.position_at(ta) + s[:, None] * (tr.position_at(tb) - tr.position_at(ta))
+            d = np.hypot(*(p - a[None]).transpose(2, 0, 1))  # (P, len(s))
+            r = spec[n].radius_m
+            close = d <= r
+            hit = close.any(axis=1)
+            first = np.where(hit, s[np.argmax(close, axis=1)], np.nan)
+            unsure |= np.abs(d.min(axis=1) - r) < 0.01 * r
+            if spec[n].kind == 'uav':
+                unsure |= hit & (np.abs(first - 0.5) < 0.02)
+                seen = np.where(first > 0.5, b.visible[:, k + 1], b.visible[:, k])
+                hit &= seen
+            want[hit & (want > tb)] = tb
+    got = b.swept_s
+    sure = ~unsure
+    assert sure.sum() > 0.95 * got.size
+    assert np.isfinite(want[sure]).sum() > 50  # a good many particles were swept
+    hidden = ~b.visible[:, :dec.size].all(axis=1)
+    assert (hidden & np.isfinite(want) & sure).sum() > 5  # some of them in and out of trees
+    assert_array_equal(got[sure], want[sure])

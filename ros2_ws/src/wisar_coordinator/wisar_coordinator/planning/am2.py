@@ -154,15 +154,16 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
     nx = int(math.ceil((hi[0] - lo[0]) / cell))
     ny = int(math.ceil((hi[1] - lo[1]) / cell))
 
+    # (np.minimum/np.maximum rather than np.clip, whose fixed cost was a third of a plan)
     def grid_of(xy, weights):
-        ix = np.clip(((xy[:, 0] - lo[0]) / cell).astype(int), 0, nx - 1)
-        iy = np.clip(((xy[:, 1] - lo[1]) / cell).astype(int), 0, ny - 1)
+        ix = np.minimum(np.maximum(((xy[:, 0] - lo[0]) / cell).astype(int), 0), nx - 1)
+        iy = np.minimum(np.maximum(((xy[:, 1] - lo[1]) / cell).astype(int), 0), ny - 1)
         g = np.bincount(iy * nx + ix, weights=weights, minlength=nx * ny)
         return g.reshape(ny, nx)
 
     def lookup(g, pts):
-        ix = np.clip(((pts[..., 0] - lo[0]) / cell).astype(int), 0, nx - 1)
-        iy = np.clip(((pts[..., 1] - lo[1]) / cell).astype(int), 0, ny - 1)
+        ix = np.minimum(np.maximum(((pts[..., 0] - lo[0]) / cell).astype(int), 0), nx - 1)
+        iy = np.minimum(np.maximum(((pts[..., 1] - lo[1]) / cell).astype(int), 0), ny - 1)
         inside = ((pts[..., 0] >= lo[0]) & (pts[..., 0] < lo[0] + nx * cell)
                   & (pts[..., 1] >= lo[1]) & (pts[..., 1] < lo[1] + ny * cell))
         return np.where(inside, g[iy, ix], 0.0), iy, ix, inside
@@ -233,17 +234,21 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
                 if not terrain.traversable(seg).all():
                     new = p.copy()
             plans[v.name] = new
-        # Belief update: particles swept by a footprint over [ta, tb] are not there.
+        # Belief update: particles swept by a footprint over [ta, tb] are not there (every
+        # vehicle's segment against every particle at once).
         ja, jb = i_now, min(i_now + 1, part.shape[1] - 1)
-        for v, kind in veh:
-            a0, a1 = pos[v.name], plans[v.name]
-            hit, frac = segment_contact(a0[None], a1[None], part[:, ja], part[:, jb],
-                                        v.radius_m)
-            if kind == 'uav':
-                near = np.where(np.nan_to_num(frac) > 0.5, visible[:, jb], visible[:, ja])
-                hit &= near
-            w[hit] = 0.0
-            swept[hit & (swept > tb)] = tb
+        a0 = np.array([pos[v.name] for v, _ in veh])[:, None]
+        a1 = np.array([plans[v.name] for v, _ in veh])[:, None]
+        radii = np.array([float(v.radius_m) for v, _ in veh])[:, None]
+        hit, frac = segment_contact(a0, a1, part[None, :, ja], part[None, :, jb], radii)
+        is_uav = np.array([kind == 'uav' for _, kind in veh])
+        if is_uav.any():
+            near = np.where(np.nan_to_num(frac[is_uav]) > 0.5, visible[None, :, jb],
+                            visible[None, :, ja])
+            hit[is_uav] &= near
+        hit = hit.any(axis=0)
+        w[hit] = 0.0
+        swept[hit & (swept > tb)] = tb
         for name, new in plans.items():
             pos[name] = new
             paths[name].append((tb, *new))
