@@ -153,9 +153,13 @@ class Terrain:
 
     def gradient(self, xy):
         """``(dh/dx, dh/dy)`` of the cell holding each point, shape ``(..., 2)``; 0 outside."""
-        iy, ix, inside = self.cell_index(xy)
-        g = self._grad[iy, ix]
-        return np.where(inside[..., None], g, 0.0)
+        return self._gradient_at(*self.cell_index(xy))
+
+    def _gradient_at(self, iy, ix, inside):
+        return np.where(inside[..., None], self._grad[iy, ix], 0.0)
+
+    def _traversable_at(self, iy, ix, inside):
+        return ~(self.obstacles[iy, ix] & inside)
 
     def slope_along(self, xy, heading_rad):
         """Slope dh/ds along ``heading_rad`` (counter-clockwise from +x); positive is uphill."""
@@ -165,8 +169,7 @@ class Terrain:
 
     def traversable(self, xy):
         """True where the lost person and UGVs may go (not an obstacle cell)."""
-        iy, ix, inside = self.cell_index(xy)
-        return ~(self.obstacles[iy, ix] & inside)
+        return self._traversable_at(*self.cell_index(xy))
 
     def under_trees(self, xy):
         iy, ix, inside = self.cell_index(xy)
@@ -195,12 +198,15 @@ class Terrain:
 
     def ugv_speed_factor(self, xy, heading_rad):
         """UGV speed factor from the slope along its heading (eq. 17); 0 inside obstacles."""
-        return self._ugv_factor(self.gradient(xy), self.traversable(xy), heading_rad)
+        cells = self.cell_index(xy)
+        return self._ugv_factor(self._gradient_at(*cells), self._traversable_at(*cells),
+                                heading_rad)
 
     def ugv_speed_factors(self, xy, headings_rad):
         """:meth:`ugv_speed_factor` of the points ``xy`` along each of ``headings_rad``, with
         one look-up of their cells for all: a list of arrays of shape ``xy.shape[:-1]``."""
-        g, ok = self.gradient(xy), self.traversable(xy)
+        cells = self.cell_index(xy)
+        g, ok = self._gradient_at(*cells), self._traversable_at(*cells)
         return [self._ugv_factor(g, ok, h) for h in headings_rad]
 
     @staticmethod

@@ -208,9 +208,10 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             if gain.max() > 1e-12:
                 h = int(np.argmax(gain))
                 direction = unit[h]
-                # Take what it will cover out of the grids the others see.
-                for (kk, jj), gg in grids.items():
-                    _, yy, xx, ins = lookup(gg, pts[h])
+                # Take what it will cover out of the grids the others see (the same cells
+                # in every grid).
+                yy, xx, ins = iy[h], ix[h], inside[h]
+                for gg in grids.values():
                     gg[yy[ins], xx[ins]] *= (1.0 - share)
                 step_speed = speed * (fac[h] if kind == 'ugv' else 1.0)
             else:
