@@ -5,7 +5,8 @@ import itertools
 import numpy as np
 import pytest
 
-from wisar_coordinator.planning.assignment import bottleneck_assignment, min_time_assignment
+from wisar_coordinator.planning.assignment import (bottleneck_assignment, bottleneck_columns,
+                                                   min_time_assignment)
 
 
 def _brute(c, key):
@@ -66,3 +67,48 @@ def test_min_time_equals_brute_force():
         c = rng.uniform(0, 100, (n, m))
         res = min_time_assignment(c)
         assert res.total == pytest.approx(_brute(c, lambda v: v.sum()))
+
+
+def test_enumerated_bottleneck_batch_equals_the_threshold_algorithm():
+    """The partition's batch of small square assignments, by enumeration, gives
+    bottleneck_assignment's answer matrix by matrix: on random costs the same columns; with
+    many ties (small integers) or rows repeated (UAVs of one class) the same bottleneck and
+    the same least total, and the same columns wherever that optimum is unique; forbidden
+    pairs (inf), and -1 where no assignment avoids them."""
+    rng = np.random.default_rng(7)
+    for n in range(1, 7):
+        smooth = rng.uniform(0.0, 900.0, (60, n, n))
+        ties = rng.integers(0, 4, (60, n, n)).astype(float)
+        classes = rng.uniform(0.0, 900.0, (60, n, n))
+        classes[:, n // 2:] = classes[:, :1]  # the later rows repeat the first
+        forbidden = rng.uniform(0.0, 900.0, (60, n, n))
+        forbidden[rng.uniform(size=forbidden.shape) < 0.3] = np.inf
+        for kind, batch in (('smooth', smooth), ('ties', ties), ('classes', classes),
+                            ('forbidden', forbidden)):
+            cols = bottleneck_columns(batch)
+            assert cols.shape == (60, n)
+            for c, col in zip(batch, cols):
+                ref = bottleneck_assignment(c)
+                if not ref.success:
+                    assert kind == 'forbidden' and (col == -1).all()
+                    continue
+                assert sorted(col.tolist()) == list(range(n))
+                want = ref.cols[np.argsort(ref.rows)]
+                vals = c[np.arange(n), col]
+                assert vals.max() == ref.bottleneck
+                tot = vals.sum() + 1e-9 * np.count_nonzero(col != np.arange(n))
+                ref_tot = ref.total + 1e-9 * np.count_nonzero(want != np.arange(n))
+                assert tot == pytest.approx(ref_tot, rel=1e-12, abs=1e-12)
+                if kind in ('smooth', 'forbidden'):
+                    np.testing.assert_array_equal(col, want)
+                elif kind == 'classes':  # each column goes to a row of the same class
+                    label = np.where(np.arange(n) >= n // 2, 0, np.arange(n))
+                    owner, ref_owner = np.empty(n, int), np.empty(n, int)
+                    owner[col], ref_owner[want] = np.arange(n), np.arange(n)
+                    np.testing.assert_array_equal(label[owner], label[ref_owner])
+    # ties go to the identity
+    np.testing.assert_array_equal(bottleneck_columns(np.ones((1, 4, 4)))[0], np.arange(4))
+    with pytest.raises(ValueError, match='costs: must be'):
+        bottleneck_columns(np.zeros((1, 7, 7)))
+    with pytest.raises(ValueError, match='NaN'):
+        bottleneck_columns(np.full((1, 2, 2), np.nan))

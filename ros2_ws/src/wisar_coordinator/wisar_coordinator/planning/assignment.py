@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,6 +119,44 @@ def bottleneck_assignment(cost) -> AssignmentResult:
         rows, cols = np.arange(n), match
     return AssignmentResult(True, 'ok', rows, cols, float(c[rows, cols].max()),
                             float(c[rows, cols].sum()))
+
+
+#: Largest size of the square matrices :func:`bottleneck_columns` enumerates (6! = 720
+#: assignments each).
+ENUMERATE_MAX = 6
+
+
+def bottleneck_columns(costs) -> np.ndarray:
+    """:func:`bottleneck_assignment` of each of a batch of small square cost matrices
+    ``costs`` ``(B, n, n)``, ``n <= ENUMERATE_MAX``, by enumerating the ``n!`` assignments
+    at once: the column of each row ``(B, n)``, or -1 in every row of a matrix with no
+    feasible assignment.  The same rule: the smallest bottleneck, then the least total of
+    the costs plus the same small penalty for every row not given its own column (the
+    identity wins ties).  Only assignments whose totals tie to the last bit may come out
+    otherwise (an exact tie, which the penalty leaves only between rows with equal costs)."""
+    c = np.asarray(costs, dtype=float)
+    if c.ndim != 3 or c.shape[1] != c.shape[2] or c.shape[1] > ENUMERATE_MAX:
+        raise ValueError(f'costs: must be (B, n, n) with n <= {ENUMERATE_MAX}, got shape '
+                         f'{c.shape}')
+    if np.isnan(c).any():
+        raise ValueError('cost: contains NaN')
+    B, n, _ = c.shape
+    if n == 0:
+        return np.zeros((B, 0), np.intp)
+    perms = np.array(list(itertools.permutations(range(n))), np.intp)  # (P, n)
+    rows = np.arange(n)
+    vals = c[:, rows[None, :], perms]  # (B, P, n): row i's cost in column perms[p, i]
+    worst = vals.max(axis=2)  # (B, P)
+    thr = worst.min(axis=1)  # (B,)
+    finite = np.isfinite(c)
+    scale = np.maximum(np.where(finite, np.abs(c), 0.0).max(axis=(1, 2)), 1.0)
+    eps = 1e-9 * scale / n
+    off = (perms != rows[None, :]).sum(axis=1)  # rows not in their own column
+    total = vals.sum(axis=2) + eps[:, None] * off[None, :]
+    total = np.where(worst <= thr[:, None], total, np.inf)
+    best = perms[np.argmin(total, axis=1)]  # (B, n)
+    best[~np.isfinite(thr)] = -1
+    return best
 
 
 def min_time_assignment(cost) -> AssignmentResult:

@@ -49,7 +49,7 @@ import numpy as np
 
 from wisar_msgs_py.types import Trajectory
 
-from .assignment import bottleneck_assignment
+from .assignment import ENUMERATE_MAX, bottleneck_assignment, bottleneck_columns
 from .uav_range import (EffortMap, LaneSpec, estimate_C, simulate_lanes, skip_bands,
                         transit)
 
@@ -276,18 +276,34 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
     seqs = sorted(set(itertools.permutations(label))) if by_detections else [None]
     owners: dict = {}  # bps -> UAV index of each range (bottleneck rule)
 
+    def transit_costs(bps):
+        return np.array([[sw._transit(label[i], bps[m])[0] - t_start_s for m in range(M)]
+                         for i in range(M)])
+
     def bottleneck_seq(bps):
         """The class of the UAV that the bottleneck assignment of transit times gives each
         range of ``bps``."""
         if bps not in owners:
-            cost = np.array([[sw._transit(label[i], bps[m])[0] - t_start_s for m in range(M)]
-                             for i in range(M)])
-            asg = bottleneck_assignment(cost).mapping()
+            asg = bottleneck_assignment(transit_costs(bps)).mapping()
             owner = [0] * M
             for i, m in asg.items():
                 owner[m] = i
             owners[bps] = tuple(owner)
         return tuple(label[i] for i in owners[bps])
+
+    def assign_batch(bp_lists):
+        """:func:`bottleneck_seq`'s assignments of many splits at once, by enumeration
+        (:func:`.assignment.bottleneck_columns`) for a few UAVs of more than one class."""
+        todo = [b for b in dict.fromkeys(bp_lists) if b not in owners]
+        if len(todo) < 2 or M > ENUMERATE_MAX or len(classes) == 1:
+            return
+        cols = bottleneck_columns(np.stack([transit_costs(b) for b in todo]))
+        for b, col in zip(todo, cols):
+            owner = [0] * M
+            if col[0] >= 0:
+                for i, m in enumerate(col):
+                    owner[m] = i
+            owners[b] = tuple(owner)
 
     def score(bps, seq):
         union = base.copy()
@@ -299,6 +315,8 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         return float(union.mean())
 
     def evaluate(bp_lists, seq_list):
+        if None in seq_list:
+            assign_batch(bp_lists)
         pairs = [(bps, seq if seq is not None else bottleneck_seq(bps))
                  for bps in bp_lists for seq in seq_list]
         sw.ensure([(seq[m], bps[m], bps[m + 1]) for bps, seq in pairs for m in range(M)])
