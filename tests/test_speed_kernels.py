@@ -287,7 +287,8 @@ def test_am2_belief_drops_exactly_the_particles_a_footprint_swept():
     unsure = np.zeros(b.paths.shape[0], bool)
     for k in range(dec.size - 1):
         ta, tb = dec[k], dec[k + 1]
-        p = b.paths[:, k][:, None] + s[None, :, None] * (b.paths[:, k + 1] - b.paths[:, k])[:, None]
+        step = b.paths[:, k + 1] - b.paths[:, k]
+        p = b.paths[:, k][:, None] + s[None, :, None] * step[:, None]
         for n in names:
             tr = plan.trajectories[n]
             a = tr.position_at(ta) + s[:, None] * (tr.position_at(tb) - tr.position_at(ta))

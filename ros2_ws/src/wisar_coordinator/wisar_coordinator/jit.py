@@ -1,9 +1,10 @@
 """Compiled loops: numba's ``njit`` with its on-disk cache, wherever the package is installed.
 
 The compiled kernels (:mod:`.planning.sweep_kernel`: the UAV sweeps and the curve table's
-radius look-up; :mod:`.contact_kernel`: the bulk detection check and the plan scorer's UAV sightings; :mod:`.planning.astar_kernel`: the
-grid's goal-directed search; :mod:`.planning.shortcut_kernel`: its paths' shortening;
-:mod:`.planning.serpentine_kernel`: ``proposed_plus``'s UAV serpentines) use
+radius look-up; :mod:`.contact_kernel`: the bulk detection check and the plan scorer's UAV
+sightings; :mod:`.planning.astar_kernel`: the grid's goal-directed search;
+:mod:`.planning.shortcut_kernel`: its paths' shortening; :mod:`.planning.serpentine_kernel`:
+``proposed_plus``'s UAV serpentines) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
 docs/planners.md, "Re-plan cost") and writes the machine code beside the source, in
 ``__pycache__``; every later process loads it.  numba falls back to a per-user folder when

@@ -163,9 +163,12 @@ class Terrain:
 
     def slope_along(self, xy, heading_rad):
         """Slope dh/ds along ``heading_rad`` (counter-clockwise from +x); positive is uphill."""
-        g = self.gradient(xy)
+        return self._slope(self.gradient(xy), heading_rad)
+
+    @staticmethod
+    def _slope(grad, heading_rad):
         h = np.asarray(heading_rad, dtype=float)
-        return g[..., 0] * np.cos(h) + g[..., 1] * np.sin(h)
+        return grad[..., 0] * np.cos(h) + grad[..., 1] * np.sin(h)
 
     def traversable(self, xy):
         """True where the lost person and UGVs may go (not an obstacle cell)."""
@@ -198,22 +201,14 @@ class Terrain:
 
     def ugv_speed_factor(self, xy, heading_rad):
         """UGV speed factor from the slope along its heading (eq. 17); 0 inside obstacles."""
-        cells = self.cell_index(xy)
-        return self._ugv_factor(self._gradient_at(*cells), self._traversable_at(*cells),
-                                heading_rad)
+        return self.ugv_speed_factors(xy, [heading_rad])[0]
 
     def ugv_speed_factors(self, xy, headings_rad):
         """:meth:`ugv_speed_factor` of the points ``xy`` along each of ``headings_rad``, with
         one look-up of their cells for all: a list of arrays of shape ``xy.shape[:-1]``."""
         cells = self.cell_index(xy)
         g, ok = self._gradient_at(*cells), self._traversable_at(*cells)
-        return [self._ugv_factor(g, ok, h) for h in headings_rad]
-
-    @staticmethod
-    def _ugv_factor(grad, traversable, heading_rad):
-        h = np.asarray(heading_rad, dtype=float)
-        f = ugv_slope_factor(grad[..., 0] * np.cos(h) + grad[..., 1] * np.sin(h))
-        return np.where(traversable, f, 0.0)
+        return [np.where(ok, ugv_slope_factor(self._slope(g, h)), 0.0) for h in headings_rad]
 
     # ---------------------------------------------------------------- construction and files
     @staticmethod

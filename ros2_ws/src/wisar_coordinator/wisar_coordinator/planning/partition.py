@@ -280,15 +280,18 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         return np.array([[sw._transit(label[i], bps[m])[0] - t_start_s for m in range(M)]
                          for i in range(M)])
 
+    def owner_of(ranges):
+        """The UAV of each range, from ``(UAV, range)`` pairs (UAV 0 for a range with none)."""
+        owner = [0] * M
+        for i, m in ranges:
+            owner[m] = int(i)
+        return tuple(owner)
+
     def bottleneck_seq(bps):
         """The class of the UAV that the bottleneck assignment of transit times gives each
         range of ``bps``."""
         if bps not in owners:
-            asg = bottleneck_assignment(transit_costs(bps)).mapping()
-            owner = [0] * M
-            for i, m in asg.items():
-                owner[m] = i
-            owners[bps] = tuple(owner)
+            owners[bps] = owner_of(bottleneck_assignment(transit_costs(bps)).mapping().items())
         return tuple(label[i] for i in owners[bps])
 
     def assign_batch(bp_lists):
@@ -299,11 +302,7 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
             return
         cols = bottleneck_columns(np.stack([transit_costs(b) for b in todo]))
         for b, col in zip(todo, cols):
-            owner = [0] * M
-            if col[0] >= 0:
-                for i, m in enumerate(col):
-                    owner[m] = i
-            owners[b] = tuple(owner)
+            owners[b] = owner_of(enumerate(col) if col[0] >= 0 else ())
 
     def score(bps, seq):
         union = base.copy()
