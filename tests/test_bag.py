@@ -437,6 +437,44 @@ def test_map_records_from_messages():
     assert s.dropped == 1
 
 
+def test_live_map_takes_each_vehicles_latest_report_as_the_pose_it_publishes():
+    """With ``poses_from_reports`` (the live map), a vehicle's pose record is the one its own
+    ``/<v>/pose`` gives for the same step (the report's position, heading to the next one,
+    0 when still), and each sample keeps only the latest report of each vehicle."""
+    from std_msgs.msg import String
+    from wisar_sim.web.state import MapState
+
+    rng = np.random.default_rng(7)
+    steps = []
+    for k in range(40):
+        xy = rng.uniform(-500.0, 500.0, 2)
+        nxt = xy if k % 7 == 0 else xy + rng.normal(0.0, 10.0, 2)  # some steps still
+        steps.append(('uav_1' if k % 2 else 'ugv_2', 8000.0 + k, xy.tolist(), nxt.tolist()))
+    by_report = MapState(poses_from_reports=True)
+    by_pose = MapState()
+    for v, t, xy, nxt in steps:
+        by_report.ingest(T.REPORTS, String(data=json.dumps(
+            {'vehicle': v, 't': t, 'mode': 'search', 'position': xy, 'next_position': nxt})))
+        by_report.sample_poses()
+        by_pose.ingest(f'/{v}/pose', C.pose_stamped(xy, t, heading_rad=C.heading(xy, nxt)))
+    poses = [r for r in by_report.since(0) if r['k'] == 'pose']
+    assert poses == [r for r in by_pose.since(0) if r['k'] == 'pose'] and len(poses) == 40
+    assert any(r['yaw'] == 0.0 for r in poses) and any(abs(r['yaw']) > 2.5 for r in poses)
+
+    s = MapState(poses_from_reports=True)
+    for v, t, xy, nxt in steps[:9]:
+        s.ingest(T.REPORTS, String(data=json.dumps(
+            {'vehicle': v, 't': t, 'mode': 'search', 'position': xy, 'next_position': nxt})))
+    assert s.sample_poses() == 2 and s.sample_poses() == 0
+    poses = [(r['v'], r['t']) for r in s.since(0) if r['k'] == 'pose']
+    assert poses == [('uav_1', 8007.0), ('ugv_2', 8008.0)]  # the latest of each, team order
+    plain = MapState()  # without the option the reports give no poses
+    for v, t, xy, nxt in steps:
+        plain.ingest(T.REPORTS, String(data=json.dumps(
+            {'vehicle': v, 't': t, 'mode': 'search', 'position': xy, 'next_position': nxt})))
+    assert plain.sample_poses() == 0 and not [r for r in plain.since(0) if r['k'] == 'pose']
+
+
 def test_map_curves_mark_the_lkp():
     from wisar_coordinator.context import MissionContext
     from wisar_msgs_py.scenario import load_scenario

@@ -163,6 +163,8 @@ def run(module_procs, browser, tmp_path_factory):
         shown['sim_time'] = pg.inner_text('#sim-time')
         shown['modes'] = dict(zip(page.attrs('[data-vehicle]', 'data-vehicle'),
                                   page.attrs('[data-vehicle]', 'data-mode')))
+        shown['poses'] = dict(zip(page.attrs('[data-vehicle]', 'data-vehicle'), zip(*(
+            [float(a) for a in page.attrs('[data-vehicle]', f'data-{k}')] for k in 'xyt'))))
         shown['terrain'] = pg.get_attribute('#map', 'data-terrain')
         pg.screenshot(path=str(base / 'live.png'))
         assert team.wait_exit(START_S) == 0, team.describe()
@@ -235,6 +237,23 @@ def test_live_map_shows_the_team_the_curves_and_the_find(run):
     assert s['status'].startswith('ended')  # the map says the team stopped
     assert not s['foreign'], f'requests outside the map server: {s["foreign"]}'
     assert not s['errors'], s['errors']
+
+
+def test_live_map_draws_each_vehicle_at_its_pose(run):
+    """The page draws every vehicle where the engine's run of the same mission has it at the
+    pose's stamp (the live map takes the poses from the reports, docs/recording.md)."""
+    from wisar_coordinator.context import MissionContext
+    from wisar_msgs_py.scenario import load_scenario
+    from wisar_sim.engine import run_mission
+    ctx = MissionContext.from_scenario(load_scenario('example1'))
+    ref = run_mission(ctx, rng=np.random.SeedSequence(SEED), record=True).history
+    shown = run['shown']['poses']
+    assert sorted(shown) == sorted(ref['names'])
+    for i, name in enumerate(ref['names']):
+        x, y, t = shown[name]
+        k = int(np.flatnonzero(np.isclose(ref['t'], t, atol=1e-6))[0])
+        np.testing.assert_allclose((x, y), ref['vehicles'][i][k], atol=0.006, err_msg=name)
+        assert 8160.0 - 120.0 <= t <= 8160.0, (name, t)  # of the moment shown
 
 
 @pytest.mark.parametrize('fps', [2, 3])

@@ -416,6 +416,31 @@ class TeamNode(Node):
             self.finished.set_result(result)
 
 
+def yield_to_team() -> bool:
+    """Put every thread of this process, and the threads it starts later, under the
+    kernel's ``SCHED_BATCH`` policy: for the processes that only watch a team (the recorder,
+    the map server).  A batch thread gets its fair share of the CPU as before, but its
+    wake-up never preempts a running thread: a message that wakes the recorder waits for
+    the end of the running thread's slice instead of cutting into a team node's step (in
+    lockstep, every step waits for the slowest node).  Linux only; elsewhere, or when the
+    kernel refuses, nothing changes.  Returns whether the policy was set."""
+    batch = getattr(os, 'SCHED_BATCH', None)
+    if batch is None:
+        return False
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        tids = [0]
+    done = False
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, batch, os.sched_param(0))
+            done = True
+        except OSError:  # a thread that has just ended, or a kernel that refuses
+            pass
+    return done
+
+
 class PolledGroup(CallbackGroup):
     """A callback group the executor never runs: the messages of its subscriptions are
     taken by their owner with :func:`take_messages` (a recorder or a display takes everything

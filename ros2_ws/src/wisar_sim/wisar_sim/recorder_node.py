@@ -37,6 +37,7 @@ so an interrupted run leaves a readable bag.
 from __future__ import annotations
 
 import bisect
+import math
 import struct
 import sys
 import time
@@ -47,7 +48,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from wisar_msgs_py import topics as T
 from wisar_msgs_py.conversions import stamp_ns
 from wisar_msgs_py.node_common import (LatchedWait, PolledGroup, TeamNode, run_node,
-                                       take_messages)
+                                       take_messages, yield_to_team)
 from wisar_msgs_py.ros2cli import load_message_class
 from wisar_msgs_py.scenario import scenario_text
 from wisar_sim.bag import BagWriter, qos_dict
@@ -122,7 +123,7 @@ class RecorderNode(TeamNode):
         self.once = LatchedWait(sp.name for sp in self.specs if sp.name in T.WORLD_LATCHED)
         self._clock_index = next(i for i, (sp, _) in enumerate(self.subs) if sp.name == T.CLOCK)
         self._topics = [None] * len(self.subs)  # bag topics, registered once matched
-        self._pending: list = []  # (published_ns, sub index, cdr, sequence)
+        self._pending: list = []  # (published_ns, sub index, sequence, cdr), sorted as tuples
         self._clock_pub: list[int] = []  # publication times of /clock messages (sorted)
         self._clock_sim: list[int] = []  # and their times
         self._clock_next = None  # the sequence number after the /clocks taken without a gap
@@ -212,7 +213,7 @@ class RecorderNode(TeamNode):
                     self._clock_seen(info.get('publication_sequence_number') or 0, sent)
                 elif self.once:
                     self.once.received(self.subs[i][0].name)
-                pending.append((sent, i, data, info['publication_sequence_number']))
+                pending.append((sent, i, info.get('publication_sequence_number') or 0, data))
                 n += 1
         return n
 
@@ -262,16 +263,18 @@ class RecorderNode(TeamNode):
         the order they were published."""
         if not self._pending:
             return
-        self._pending.sort(key=lambda m: (m[0], m[1]))
+        # plain tuple order (publication time, topic, sequence): what is left from the last
+        # flush is one sorted run, so this costs little more than sorting the new messages
+        self._pending.sort()
         if watermark_ns is None:
             ready, self._pending = self._pending, []
         else:
-            cut = bisect.bisect_right(self._pending, watermark_ns, key=lambda m: m[0])
+            cut = bisect.bisect_right(self._pending, (watermark_ns, math.inf))
             ready, self._pending = self._pending[:cut], self._pending[cut:]
         write = self.bag.write
-        for sent, i, data, seq in ready:
+        for sent, i, seq, data in ready:
             t = self._sim_ns(sent)  # a /clock's own time (the latest published at its own)
-            write(self._topics[i] or self._topic(i), t, data, sequence=seq or 0)
+            write(self._topics[i] or self._topic(i), t, data, sequence=seq)
 
     def poll(self):
         t0 = time.thread_time()
@@ -306,6 +309,7 @@ class RecorderNode(TeamNode):
 
 
 def main(args=None):
+    yield_to_team()  # the team's steps first (node_common.yield_to_team)
     return run_node(RecorderNode, 'recorder_node', args)
 
 

@@ -63,7 +63,8 @@ class BridgeNode(Node):
         self._topics: set[str] = set()
         self._latched_waiting = LatchedWait()  # terrain grids not received yet
         self._qos = {s.name: s for s in T.team_topics(())}
-        self._subscribe(map_topics(()))
+        self._poses = not state.poses_from_reports  # else the reports give them
+        self._subscribe(map_topics((), poses=self._poses))
         for v in vehicles:
             self.add_vehicle(v)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -130,7 +131,7 @@ class BridgeNode(Node):
 
     def add_vehicle(self, name: str) -> None:
         self.state.add_vehicle(name)
-        self._subscribe(t for t in map_topics([name]) if t not in map_topics(()))
+        self._subscribe(map_topics([name], poses=self._poses)[len(map_topics(())):])
 
     def discover(self) -> None:
         for name, _ in self.get_topic_names_and_types():
@@ -148,6 +149,8 @@ class BridgeNode(Node):
                 if self._latched_waiting.received(topic):
                     self.get_logger().info(f'{topic}: received')
                 n += 1
+        if not self._poses:
+            self.state.sample_poses()
         if self._latched_waiting:
             self._check_latched()
         return n

@@ -253,7 +253,8 @@ def _serve_live(args, argv) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from wisar_msgs_py.node_common import install_interrupt_handler, spin_robustly
+    from wisar_msgs_py.node_common import (install_interrupt_handler, spin_robustly,
+                                           yield_to_team)
     from wisar_sim.web.bridge import BridgeNode
     from wisar_sim.web.state import MapState
 
@@ -267,7 +268,9 @@ def _serve_live(args, argv) -> int:
             return 2
         vehicles = [v.name for v in sc.team.vehicles]
         title, n_true = sc.name, int(sc.target.true_count)
-    state = MapState(vehicles, title=title, n_true=n_true)
+    # the poses from the reports: one subscription less per vehicle, so one delivery less
+    # per vehicle and step for the team (docs/recording.md)
+    state = MapState(vehicles, title=title, n_true=n_true, poses_from_reports=True)
     terrain = None
     if args.terrain is not None:
         from wisar_msgs_py.terrain import Terrain, TerrainError
@@ -276,6 +279,7 @@ def _serve_live(args, argv) -> int:
         except (OSError, ValueError, TerrainError) as exc:
             print(f'{PROG}: --terrain: {args.terrain}: {exc}', file=sys.stderr)
             return 2
+    yield_to_team()  # a watcher: the team's steps first (its threads, the server's too)
     server = MapServer(state, mode='live', host=args.host, port=args.port)
     try:
         loop, thread = server.serve_in_thread()

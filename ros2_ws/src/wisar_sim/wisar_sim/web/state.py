@@ -7,7 +7,10 @@ kind ``k`` and its simulated time ``t`` (s), that the page keeps in time order a
 any time it is asked for (the live end, or a time on the recording's timeline):
 
 * ``clock``: ``/clock``;
-* ``pose``: ``/<v>/pose`` (``x``, ``y``, ``yaw``);
+* ``pose``: ``/<v>/pose`` (``x``, ``y``, ``yaw``); or, with ``poses_from_reports`` (the
+  live map), the position in the vehicle's report and its heading to the next position,
+  the same pose the vehicle publishes on ``/<v>/pose`` for that step: the latest of each
+  vehicle at every :meth:`MapState.sample_poses`;
 * ``path``: ``/<v>/path``, the remaining plan (``pts``: ``[x, y, t]``, at most
   :data:`PATH_POINTS` of them);
 * ``mode``: a vehicle's mode, from its reports on ``/search/reports`` (when it changes);
@@ -60,9 +63,16 @@ def _r(v: float, nd: int = 2) -> float:
 class MapState:
     """The records of one run (see the module docstring); ``vehicles``: names known from the
     start (the scenario's), others are added as their topics appear.  Thread-safe for one
-    writer (:meth:`ingest`) and any number of readers (:meth:`since`)."""
+    writer (:meth:`ingest`) and any number of readers (:meth:`since`).
 
-    def __init__(self, vehicles=(), *, title: str = '', n_true: int | None = None):
+    ``poses_from_reports``: the vehicles' poses come from their reports on
+    ``/search/reports`` (which the map reads anyway, for the modes) instead of ``/<v>/pose``:
+    a live map then needs no subscription to the poses, which saves every vehicle one more
+    delivery per step.  The latest report's pose of each vehicle becomes a ``pose`` record at
+    :meth:`sample_poses`."""
+
+    def __init__(self, vehicles=(), *, title: str = '', n_true: int | None = None,
+                 poses_from_reports: bool = False):
         self.records: list[dict] = []
         self.vehicles: list[str] = sorted(set(vehicles), key=vehicle_order)
         self.title = title
@@ -70,6 +80,8 @@ class MapState:
         self.dropped = 0
         self.drop_reasons: dict[str, str] = {}  # topic -> why its first dropped message was
         self._modes: dict[str, str] = {}
+        self.poses_from_reports = poses_from_reports
+        self._report_poses: dict[str, dict] = {}  # vehicle -> its latest report's pose record
         self._grids: dict[str, object] = {}
         self._terrain_png: bytes | None = None
         self.terrain_extent: list | None = None
@@ -126,10 +138,14 @@ class MapState:
         elif topic == T.REPORTS:
             d = json.loads(msg.data)
             v, mode = d['vehicle'], str(d['mode'])
-            if self._modes.get(v) != mode and T.is_vehicle_name(v):
+            if not T.is_vehicle_name(v):
+                return
+            if self._modes.get(v) != mode:
                 self._modes[v] = mode
                 self.add_vehicle(v)
                 self._add({'k': 'mode', 't': float(d['t']), 'v': v, 'mode': mode})
+            if self.poses_from_reports:
+                self._report_pose(v, d)
         elif topic == T.EVENTS:
             d = C.loads(msg.data, 'event')
             self._add(dict(d, k='event', t=float(d['t'])))
@@ -143,6 +159,26 @@ class MapState:
             if (len(self._grids) == len(_GRIDS) and self._terrain_png is None
                     and not self._terrain_drawing):
                 self._terrain()
+
+    def _report_pose(self, v, d):
+        (x, y), nxt = d['position'], d.get('next_position')
+        x, y = float(x), float(y)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError('position not finite')
+        # the heading the vehicle gives its own pose (conversions.pose_stamped: 0 when still)
+        hd = C.heading((x, y), (float(nxt[0]), float(nxt[1]))) if nxt is not None else None
+        self._report_poses[v] = {'k': 'pose', 't': float(d['t']), 'v': v, 'x': _r(x),
+                                 'y': _r(y), 'yaw': _r(hd or 0.0, 3)}
+
+    def sample_poses(self) -> int:
+        """With ``poses_from_reports``: a ``pose`` record of each vehicle's latest report
+        since the last call (the live map samples the poses, as it did ``/<v>/pose``);
+        returns how many."""
+        latest, self._report_poses = self._report_poses, {}
+        for v in self.vehicles:
+            if v in latest:
+                self._add(latest[v])
+        return len(latest)
 
     def _pose(self, v, msg):
         x, y = C.pose_xy(msg, 'pose')
@@ -238,11 +274,14 @@ class MapState:
                    'url': f'/terrain.png?n={len(self.records)}'})
 
 
-#: The topics the map reads (the rest of a team's topics it leaves alone).
-def map_topics(vehicles) -> list[str]:
+def map_topics(vehicles, *, poses: bool = True) -> list[str]:
+    """The topics the map reads of a team of ``vehicles`` (the rest of a team's topics it
+    leaves alone): the team's first, then each vehicle's, whose ``/<v>/pose`` only with
+    ``poses`` (else the MapState takes the poses from the reports)."""
     out = [T.CLOCK, T.TARGETS, T.REPORTS, T.EVENTS, T.ISO_CURVES] + list(_GRIDS)
+    kinds = (T.POSE, T.PATH, T.SIGHTINGS, T.TARGET) if poses else (T.PATH, T.SIGHTINGS, T.TARGET)
     for v in vehicles:
-        out += [T.vehicle_topic(v, k) for k in (T.POSE, T.PATH, T.SIGHTINGS, T.TARGET)]
+        out += [T.vehicle_topic(v, k) for k in kinds]
     return out
 
 

@@ -98,6 +98,8 @@ function updateVehicleList(T) {
     if (li.dataset.mode !== mode) { li.dataset.mode = mode; li.querySelector('.mode').textContent = mode || 'waiting'; }
     const lost = lostAt(v, T) ? 'true' : 'false';
     if (li.dataset.lost !== lost) li.dataset.lost = lost;
+    const p = latest(S.per.pose[v] || [], T);  // where the map draws it
+    if (p) { setData(li, 'x', String(p.x)); setData(li, 'y', String(p.y)); setData(li, 't', String(p.t)); }
   }
 }
 
