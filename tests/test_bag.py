@@ -5,6 +5,7 @@ Bags written here are read back with rosbags, a reader independent of the writer
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 
@@ -186,6 +187,40 @@ def test_recorder_logs_messages_at_the_simulated_time_they_arrived(ros_context, 
     assert logged == [(C.stamp_ns(8000.0), 1.0), (C.stamp_ns(8000.0), 8000.0),
                       (C.stamp_ns(8001.0), 8001.0)]
     del rclpy
+
+
+@pytest.mark.ros
+def test_a_node_that_is_not_ready_names_the_links_it_waits_for(ros_context, ros_executor,
+                                                                ros_node, tmp_path):
+    """``links_missing``: a subscription without a publisher, a publisher without a
+    subscription, and a publisher that has not matched the recorder (the vehicles log it
+    when they stay not ready)."""
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+    from wisar_sim.recorder_node import RecorderNode
+
+    import rosproc
+    node = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('bag_dir', value=str(tmp_path / 'bag'))])
+    # a TeamNode of a run with a recorder (which does not read these topics)
+    node.settings = dataclasses.replace(node.settings, recorder='recorder')
+    ros_executor.add_node(node)
+    lonely_sub = node.sub(String, '/nobody_publishes', lambda m: None, T.QOS_STEP)
+    lonely_pub = node.pub(String, '/nobody_listens', T.QOS_STEP)
+    other = ros_node('listener', start_parameter_services=False)
+    other.create_subscription(String, '/nobody_listens_but_one', lambda m: None,
+                              T.QOS_STEP.profile())
+    heard = node.pub(String, '/nobody_listens_but_one', T.QOS_STEP)
+    rosproc.spin_until(ros_executor, lambda: heard.get_subscription_count() >= 1, 20,
+                       'the listener matched')
+    missing = node.links_missing([lonely_sub], [lonely_pub, heard])
+    assert '/nobody_publishes: no publisher' in missing
+    assert '/nobody_listens: no subscription' in missing
+    assert '/nobody_listens_but_one: no subscription' not in missing  # it has one
+    assert '/nobody_listens_but_one: no subscription of recorder in the graph' in missing
+    assert not node.recorder_matched()
+    ros_executor.remove_node(node)
+    node.destroy_node()
 
 
 @pytest.mark.ros

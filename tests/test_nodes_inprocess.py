@@ -460,3 +460,23 @@ def test_world_loop_stays_flat_when_every_answer_is_in_before_its_step(ctx, node
     assert world.finished.done()
     assert world.k == ctx.n_steps and len(depths) == ctx.n_steps + 1 > 2000
     assert len(set(depths[1:])) == 1, (min(depths), max(depths))
+
+
+@pytest.mark.ros
+def test_a_vehicle_not_ready_says_which_links_it_waits_for(nodes, ctx, monkeypatch):
+    """A vehicle alone (no world, no coordinator, a recorder named but absent) stays not
+    ready, and after NOT_READY_SAY_S its log names what discovery has not matched."""
+    from wisar_agents import vehicle_node
+    v = nodes.vehicle(ctx, 'ugv_2', recorder='recorder')
+    said = []
+    monkeypatch.setattr(v, 'warn_throttled', lambda key, text: said.append((key, text)))
+    v.on_tick()
+    assert not v.ready and not said  # not yet: a start-up takes a while
+    v._made_at -= vehicle_node.NOT_READY_SAY_S + 1.0
+    v.on_tick()
+    assert not v.ready
+    (key, text), = said
+    assert key == 'not_ready' and text.startswith('ugv_2: not ready after ')
+    assert '/search/commands: no publisher' in text
+    assert '/search/reports: no subscription' in text
+    assert '/ugv_2/pose: no subscription of recorder in the graph' in text

@@ -44,6 +44,8 @@ from wisar_msgs_py.node_common import TeamNode
 
 #: Simulated seconds between two publications of an unchanged remaining plan.
 PATH_REFRESH_S = 300.0
+#: A vehicle not ready this long after it was made (s) says in its log which link is missing.
+NOT_READY_SAY_S = 30.0
 
 
 class VehicleNode(TeamNode):
@@ -55,6 +57,7 @@ class VehicleNode(TeamNode):
 
     def __init__(self, *, ctx=None, inputs: 'SharedInputs | None' = None, **node_kwargs):
         super().__init__(self.role, **node_kwargs)
+        self._made_at = time.monotonic()
         s = self.settings
         self.ctx = ctx if ctx is not None else load_context(s, self.get_logger())
         ctx = self.ctx
@@ -131,6 +134,12 @@ class VehicleNode(TeamNode):
             self.ready = self._links_ready()
             if self.ready and self.state == 'starting':
                 self.state = 'ready'
+            elif not self.ready and time.monotonic() - self._made_at > NOT_READY_SAY_S:
+                # a link that discovery never completes: say which, for the log
+                self.warn_throttled('not_ready', f'{self.name}: not ready after '
+                                    f'{time.monotonic() - self._made_at:.0f} s: ' + '; '.join(
+                                        self.links_missing(self.subs, (self.report_pub,
+                                                                       self.sight_pub))))
         if self.world_watch.expired() and self.state != 'done':
             # Nothing to do but say so: a vehicle steps only on the world's observations.
             self._state_before_silence = self.state

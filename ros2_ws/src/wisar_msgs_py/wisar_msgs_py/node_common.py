@@ -328,16 +328,35 @@ class TeamNode(Node):
         matched the recorder's subscription on its topic, and every other subscription the
         graph shows there (a volatile reader misses what was written before its writer
         matched it, and only the writer's side can tell)."""
+        return not self.recorder_links_missing(first_only=True)
+
+    def recorder_links_missing(self, *, first_only: bool = False) -> list[str]:
+        """What :meth:`recorder_matched` waits for, one line per publisher (empty when
+        nothing is missing); ``first_only``: stop at the first."""
         name = self.settings.recorder
+        out: list[str] = []
         if not name:
-            return True
+            return out
         for p in self._pubs:
             infos = self.get_subscriptions_info_by_topic(p.topic_name)
+            matched = p.get_subscription_count()
             if not any(i.node_name == name for i in infos):
-                return False
-            if p.get_subscription_count() < len(infos):
-                return False
-        return True
+                out.append(f'{p.topic_name}: no subscription of {name} in the graph')
+            elif matched < len(infos):
+                readers = ', '.join(sorted(i.node_name for i in infos))
+                out.append(f'{p.topic_name}: {matched} of the {len(infos)} readers in the '
+                           f'graph matched ({readers})')
+            if out and first_only:
+                break
+        return out
+
+    def links_missing(self, subs=(), pubs=()) -> list[str]:
+        """For a node that is not ready: which of ``subs`` has no publisher, which of
+        ``pubs`` no subscription, and what :meth:`recorder_links_missing` finds."""
+        out = [f'{s.topic_name}: no publisher' for s in subs if s.get_publisher_count() < 1]
+        out += [f'{p.topic_name}: no subscription' for p in pubs
+                if p.get_subscription_count() < 1]
+        return out + self.recorder_links_missing()
 
     def on_tick(self):
         """Called on every heartbeat (steady time); the nodes check their watchdogs here."""
