@@ -4,8 +4,10 @@ One more node of the team (``/wisar_map``), which only listens: it subscribes to
 the map draws (:func:`~wisar_sim.web.state.map_topics`), reliable and transient-local for
 the latched ones a latecomer needs (events, plans, curves, terrain), best effort for the
 streams (a display's QoS: no acknowledgements for the team's writers to wait on): the
-latest sample only for poses, targets and ``/clock``, which it samples, a deep queue for the
-reports (the modes), sightings and aims.
+latest sample only for targets and ``/clock`` (and the poses, for a MapState that does not
+take them from the reports), which it samples, a deep queue for the reports (the modes, and
+the poses: each vehicle's latest report at every poll, :meth:`MapState.sample_poses`),
+sightings and aims.
 It beats a heartbeat (``/wisar_map/heartbeat``, the team's format), ready once its
 subscriptions to the world's ``/clock`` and the coordinator's events and curves have matched
 their publishers: a run
