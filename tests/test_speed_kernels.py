@@ -114,6 +114,69 @@ def test_compiled_radius_equals_the_numpy_reference(uniform):
                                    np.array([50.0, 50.0, 50.0, np.nan]))).all()
 
 
+def _curve_radius_by_hand(curves, theta, t, p):
+    """One point of the curve table's trilinear look-up, written out with float64 scalars
+    in the order of the formula: linear in bearing, then in percentile, then in time."""
+    f64 = np.float64
+    ts, ps, T = curves.times_s, curves.percentiles, curves.radius_m
+    nb = curves.bearings_rad.size
+    u = np.mod(f64(theta), f64(2 * np.pi)) / (f64(2 * np.pi) / nb)
+    k = min(int(np.floor(u)), nb - 1)
+    h = u - k
+
+    def cell(grid, x):
+        if grid.size == 1:
+            return 0, 0, f64(0.0)
+        x = min(max(f64(x), grid[0]), grid[-1])
+        i = min(max(int(np.searchsorted(grid, x, side='right')) - 1, 0), grid.size - 2)
+        return i, i + 1, (x - grid[i]) / (grid[i + 1] - grid[i])
+
+    i0, i1, f = cell(ts, t)
+    j0, j1, g = cell(ps, p)
+
+    def at(i, j):
+        return (1 - h) * T[i, j, k] + h * T[i, j, (k + 1) % nb]
+
+    r0 = (1 - g) * at(i0, j0) + g * at(i0, j1)
+    r1 = (1 - g) * at(i1, j0) + g * at(i1, j1)
+    return (1 - f) * r0 + f * r1
+
+
+@pytest.mark.parametrize('uniform', [True, False])
+def test_curve_radius_of_broadcast_arguments_is_the_radius_of_each_element(uniform):
+    """IsoCurves.radius works out each argument's indices on its own shape and broadcasts
+    only the look-ups: bit for bit the formula worked out point by point, for broadcast and
+    for full arguments, and the table's values at its nodes."""
+    from wisar_coordinator.planning.curveops import ops_for
+
+    rng = np.random.default_rng(60 + uniform)
+    for curves in (ragged_curves(rng, uniform=uniform),
+                   ragged_curves(rng, uniform=uniform, nt=1)):
+        t0, t1 = float(curves.times_s[0]), float(curves.times_s[-1])
+        th = np.concatenate([rng.uniform(-20.0, 20.0, 9), curves.bearings_rad[[0, 5, -1]]])
+        t = np.concatenate([rng.uniform(t0 - 300.0, t1 + 300.0, 5), curves.times_s[[0, -1]]])
+        p = np.concatenate([rng.uniform(-10.0, 110.0, 6), [0.0, 100.0]])
+        a = curves.radius(th[:, None, None], t[None, :, None], p[None, None, :])
+        assert a.shape == (12, 7, 8)
+        one = np.array([[[_curve_radius_by_hand(curves, x, y, z) for z in p] for y in t]
+                         for x in th])
+        assert_array_equal(a, one)
+        full = np.broadcast_arrays(th[:, None, None], t[None, :, None], p[None, None, :])
+        assert_array_equal(curves.radius(*full), one)
+        assert_array_equal(curves.radius(th, t[2], p[3]), one[:, 2, 3])
+        assert curves.radius(th[1], t[2], p[3]) == one[1, 2, 3]
+        assert_array_equal(curves.mean_radius(t, p[:7]), [
+            np.mean(curves.radius(curves.bearings_rad, y, z)) for y, z in zip(t, p[:7])])
+        # the same surface as the planners' look-up, and the table at its nodes
+        assert_allclose(a, ops_for(curves).radius_reference(*full), rtol=1e-12, atol=1e-9)
+        i = rng.integers(0, curves.times_s.size, 50)
+        j = rng.integers(0, curves.percentiles.size, 50)
+        k = rng.integers(0, curves.bearings_rad.size, 50)
+        assert_allclose(curves.radius(curves.bearings_rad[k], curves.times_s[i],
+                                      curves.percentiles[j]), curves.radius_m[i, j, k],
+                        rtol=1e-12)
+
+
 def test_effort_at_the_limit_is_interpolated_within_the_last_step():
     curves = analytic_curves()
     lanes = random_lanes(np.random.default_rng(5), curves, 6)

@@ -76,8 +76,11 @@ class IsoCurves:
 
     def radius(self, theta, t, p):
         """Radius (m) of the p% curve at bearing ``theta`` and time ``t``."""
-        theta, t, p = np.broadcast_arrays(np.asarray(theta, float), np.asarray(t, float),
-                                          np.asarray(p, float))
+        # The indices and weights of each argument are worked out on its own shape, and only
+        # the look-ups and the blend are broadcast: the same operations on every element as
+        # with the arguments broadcast first, at a fraction of the cost for a grid of bearings
+        # against times (mean_radius, percentile_of).
+        theta, t, p = (np.asarray(theta, float), np.asarray(t, float), np.asarray(p, float))
         u = np.mod(theta, TWO_PI) / self._dtheta
         k = np.minimum(np.floor(u).astype(np.intp), self.bearings_rad.size - 1)
         h = u - k
