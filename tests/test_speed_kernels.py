@@ -31,6 +31,15 @@ def ragged_curves(rng, *, uniform=True, nt=40, npc=21, nb=72, lkp=(120.0, -80.0)
     return IsoCurves(times, pcts, bear, r, lkp)
 
 
+def assert_table_at_its_nodes(rng, curves, radius):
+    """``radius(theta, t, p)`` gives the table's own value at 50 random nodes of it."""
+    i = rng.integers(0, curves.times_s.size, 50)
+    j = rng.integers(0, curves.percentiles.size, 50)
+    k = rng.integers(0, curves.bearings_rad.size, 50)
+    assert_allclose(radius(curves.bearings_rad[k], curves.times_s[i], curves.percentiles[j]),
+                    curves.radius_m[i, j, k], rtol=1e-12)
+
+
 def random_lanes(rng, curves, L):
     t0 = float(curves.times_s[0])
     th = rng.uniform(-3.0, 9.0, L)
@@ -102,13 +111,7 @@ def test_compiled_radius_equals_the_numpy_reference(uniform):
         assert a.shape == (30, 7)
         assert_array_equal(a, ops.radius_reference(th[:30, None], t[:30, None], p[None, :7]))
         assert ops.radius(1.0, t0, 50.0) == ops.radius_reference(1.0, t0, 50.0)
-        # at the table's nodes, the table's own value
-        i = rng.integers(0, curves.times_s.size, 50)
-        j = rng.integers(0, curves.percentiles.size, 50)
-        k = rng.integers(0, curves.bearings_rad.size, 50)
-        assert_allclose(ops.radius(curves.bearings_rad[k], curves.times_s[i],
-                                   curves.percentiles[j]), curves.radius_m[i, j, k],
-                        rtol=1e-12)
+        assert_table_at_its_nodes(rng, curves, ops.radius)
         assert np.isnan(ops.radius(np.array([np.nan, np.inf, 1.0, 1.0]),
                                    np.array([t0, t0, np.nan, t0]),
                                    np.array([50.0, 50.0, 50.0, np.nan]))).all()
@@ -169,12 +172,7 @@ def test_curve_radius_of_broadcast_arguments_is_the_radius_of_each_element(unifo
             np.mean(curves.radius(curves.bearings_rad, y, z)) for y, z in zip(t, p[:7])])
         # the same surface as the planners' look-up, and the table at its nodes
         assert_allclose(a, ops_for(curves).radius_reference(*full), rtol=1e-12, atol=1e-9)
-        i = rng.integers(0, curves.times_s.size, 50)
-        j = rng.integers(0, curves.percentiles.size, 50)
-        k = rng.integers(0, curves.bearings_rad.size, 50)
-        assert_allclose(curves.radius(curves.bearings_rad[k], curves.times_s[i],
-                                      curves.percentiles[j]), curves.radius_m[i, j, k],
-                        rtol=1e-12)
+        assert_table_at_its_nodes(rng, curves, curves.radius)
 
 
 def test_effort_at_the_limit_is_interpolated_within_the_last_step():
