@@ -221,6 +221,16 @@ def bag_contents(run):
     return read_bag(run['bag'])
 
 
+@pytest.fixture(scope='module')
+def engine_run():
+    """The headless engine's run of the same mission: its context and recorded history."""
+    from wisar_coordinator.context import MissionContext
+    from wisar_msgs_py.scenario import load_scenario
+    from wisar_sim.engine import run_mission
+    ctx = MissionContext.from_scenario(load_scenario('example1'))
+    return ctx, run_mission(ctx, rng=np.random.SeedSequence(SEED), record=True).history
+
+
 # ------------------------------------------------------------------------------- the live map
 def test_live_map_shows_the_team_the_curves_and_the_find(run):
     s = run['shown']
@@ -239,14 +249,10 @@ def test_live_map_shows_the_team_the_curves_and_the_find(run):
     assert not s['errors'], s['errors']
 
 
-def test_live_map_draws_each_vehicle_at_its_pose(run):
+def test_live_map_draws_each_vehicle_at_its_pose(run, engine_run):
     """The page draws every vehicle where the engine's run of the same mission has it at the
     pose's stamp (the live map takes the poses from the reports, docs/recording.md)."""
-    from wisar_coordinator.context import MissionContext
-    from wisar_msgs_py.scenario import load_scenario
-    from wisar_sim.engine import run_mission
-    ctx = MissionContext.from_scenario(load_scenario('example1'))
-    ref = run_mission(ctx, rng=np.random.SeedSequence(SEED), record=True).history
+    _, ref = engine_run
     shown = run['shown']['poses']
     assert sorted(shown) == sorted(ref['names'])
     for i, name in enumerate(ref['names']):
@@ -337,13 +343,10 @@ def test_bag_holds_every_message_the_nodes_published(run, bag_contents):
             assert 0 < recorded[t] <= n, t
 
 
-def test_poses_decode_to_the_published_values_at_simulated_log_times(run, bag_contents):
-    from wisar_coordinator.context import MissionContext
-    from wisar_msgs_py.scenario import load_scenario
-    from wisar_sim.engine import run_mission
+def test_poses_decode_to_the_published_values_at_simulated_log_times(run, bag_contents,
+                                                                    engine_run):
     _, _, msgs, _ = bag_contents
-    ctx = MissionContext.from_scenario(load_scenario('example1'))
-    ref = run_mission(ctx, rng=np.random.SeedSequence(SEED), record=True).history
+    ctx, ref = engine_run
     for i, name in enumerate(ref['names']):
         got = msgs[f'/{name}/pose']
         stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in got])

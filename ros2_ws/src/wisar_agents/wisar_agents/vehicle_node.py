@@ -134,12 +134,12 @@ class VehicleNode(TeamNode):
             self.ready = self._links_ready()
             if self.ready and self.state == 'starting':
                 self.state = 'ready'
-            elif not self.ready and time.monotonic() - self._made_at > NOT_READY_SAY_S:
+            elif (not self.ready
+                  and (waited := time.monotonic() - self._made_at) > NOT_READY_SAY_S):
                 # a link that discovery never completes: say which, for the log
-                self.warn_throttled('not_ready', f'{self.name}: not ready after '
-                                    f'{time.monotonic() - self._made_at:.0f} s: ' + '; '.join(
-                                        self.links_missing(self.subs, (self.report_pub,
-                                                                       self.sight_pub))))
+                missing = self.links_missing(self.subs, (self.report_pub, self.sight_pub))
+                self.warn_throttled('not_ready', f'{self.name}: not ready after {waited:.0f} '
+                                    f's: ' + '; '.join(missing))
         if self.world_watch.expired() and self.state != 'done':
             # Nothing to do but say so: a vehicle steps only on the world's observations.
             self._state_before_silence = self.state
