@@ -50,3 +50,15 @@ SMALL_SCENARIO = {
              'ugvs': {'count': 2, 'speed_mps': 5, 'radius_m': 5, 'curves_pct': [30, 70],
                       'per_curve': [1, 1]}},
 }
+
+
+def tilted_plane(gx, gy, size_m=12000.0, res=20.0):
+    """Terrain tilted as the plane h = gx x + gy y (no trees, no obstacles): the same
+    gradient everywhere, so a UGV's speed factor depends on its heading only."""
+    from wisar_msgs_py.terrain import Terrain
+
+    n = int(size_m / res)
+    c = -size_m / 2 + (np.arange(n) + 0.5) * res
+    elev = gx * c[None, :] + gy * c[:, None]
+    return Terrain((-size_m / 2, -size_m / 2), res, elev, np.zeros((n, n), bool),
+                   np.zeros((n, n), bool))

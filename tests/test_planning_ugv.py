@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from planning_fixtures import analytic_curves
+from planning_fixtures import analytic_curves, tilted_plane
 from wisar_coordinator.planning.gridpath import GridPlanner
 from wisar_coordinator.planning.ugv import (UgvCurveOptions, balance_counts, curve_slots,
                                             mid_quantiles, plan_ugv_curve, plan_ugv_curves,
@@ -312,15 +312,6 @@ def test_batched_ugvs_and_deterministic(circles):
         assert_allclose(single.trajectory.xy, ra.trajectory.xy, atol=1e-6)
 
 
-def _plane(gx, gy, size_m=12000.0, res=20.0):
-    """Terrain tilted as the plane h = gx x + gy y (no trees, no obstacles)."""
-    n = int(size_m / res)
-    c = -size_m / 2 + (np.arange(n) + 0.5) * res
-    elev = gx * c[None, :] + gy * c[:, None]
-    return Terrain((-size_m / 2, -size_m / 2), res, elev, np.zeros((n, n), bool),
-                   np.zeros((n, n), bool))
-
-
 def _factor_by_hand(slope):
     """The UGV speed factor of eq. 17's model (docs/isoprob.md): 1 on level ground and gentle
     descents, exp(-4 s) uphill, exp(-2 (|s| - 0.15)) on descents steeper than 15 %."""
@@ -334,7 +325,7 @@ def test_ride_on_a_tilted_plane_is_slowed_by_the_slope_along_the_heading(circles
     v f(slope along its heading) dt, and ends on the curve, so the UGV slows uphill and
     keeps its speed on gentle descents."""
     gx, gy = 0.18, 0.08
-    plane = _plane(gx, gy)
+    plane = tilted_plane(gx, gy)
     t0, p, v, dt = 3600.0, 50.0, 5.0, 20.0
     start = tuple(circles.point(2.0, t0, p))
     o = UgvCurveOptions(speed_mps=v, radius_m=5, curve_pct=p, t_end_s=t0 + 3000, step_s=dt)
@@ -356,6 +347,48 @@ def test_ride_on_a_tilted_plane_is_slowed_by_the_slope_along_the_heading(circles
     # On flat ground the same ride is at full speed: the slope is what slowed it.
     flat = plan_ugv_curve(circles, Terrain.flat(12000, 20), start, t0, o).trajectory
     assert_allclose(np.hypot(*np.diff(flat.xy, axis=0).T) / np.diff(flat.t), v, rtol=1e-6)
+
+
+def test_secant_roots_find_the_roots_and_say_where_they_fail():
+    """The ride's first root finder: the secant roots of a vectorised function are its
+    roots (against scipy's brentq, one by one), and NaN where the iteration fails, for one
+    lane and for many."""
+    from scipy.optimize import brentq
+    from wisar_coordinator.planning.ugv import _secant_roots
+
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(0.5, 2.0, 6), rng.uniform(-1.0, 1.0, 6)
+
+    def f(x, a, b):
+        return a * np.sinh(x - b) + 0.1 * (x - b) ** 3
+
+    got = _secant_roots(f, b + rng.uniform(-0.3, 0.3, 6), (a, b))
+    want = [brentq(f, -5.0, 5.0, args=(ai, bi), xtol=1e-14) for ai, bi in zip(a, b)]
+    assert_allclose(got, want, atol=1e-9)
+    one = _secant_roots(f, np.array([b[0] + 0.2]), (a[:1], b[:1]))
+    assert one.shape == (1,) and one[0] == pytest.approx(want[0], abs=1e-9)
+    # no root (x^2 + 1) in one lane: NaN there, the other lane's root found
+    flat = _secant_roots(lambda x, c: x * x + c, np.array([0.3, 0.7]), (np.array([1.0, -0.25]),))
+    assert np.isnan(flat[0]) and flat[1] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_ride_steps_are_the_same_when_every_secant_root_falls_back(circles, monkeypatch):
+    """Where the secant iteration fails (or leaves the scan's bracket) the ride's step is
+    solved by the bracketed root finder instead: with every lane falling back, the same
+    ride, on flat ground and on a slope."""
+    import wisar_coordinator.planning.ugv as ugv
+
+    t0 = 3600.0
+    o = UgvCurveOptions(speed_mps=5, radius_m=5, curve_pct=40, t_end_s=t0 + 1500, step_s=20.0)
+    start = tuple(circles.point(0.5, t0, 40.0))
+    grounds = (Terrain.flat(16000, 20), tilted_plane(0.12, -0.05))
+    normal = [plan_ugv_curve(circles, g, start, t0, o).trajectory for g in grounds]
+    monkeypatch.setattr(ugv, '_secant_roots', lambda f, x0, args: np.full(x0.size, np.nan))
+    fallback = [plan_ugv_curve(circles, g, start, t0, o).trajectory for g in grounds]
+    for a, b in zip(normal, fallback):
+        assert a.t.size > 50
+        assert_allclose(b.t, a.t)
+        assert_allclose(b.xy, a.xy, atol=1e-4)
 
 
 def test_approach_joins_the_curve_at_its_soonest_point(circles):

@@ -168,11 +168,28 @@ def test_curve_radius_of_broadcast_arguments_is_the_radius_of_each_element(unifo
         assert_array_equal(curves.radius(*full), one)
         assert_array_equal(curves.radius(th, t[2], p[3]), one[:, 2, 3])
         assert curves.radius(th[1], t[2], p[3]) == one[1, 2, 3]
-        assert_array_equal(curves.mean_radius(t, p[:7]), [
-            np.mean(curves.radius(curves.bearings_rad, y, z)) for y, z in zip(t, p[:7])])
         # the same surface as the planners' look-up, and the table at its nodes
         assert_allclose(a, ops_for(curves).radius_reference(*full), rtol=1e-12, atol=1e-9)
         assert_table_at_its_nodes(rng, curves, curves.radius)
+
+
+@pytest.mark.parametrize('uniform', [True, False])
+def test_mean_radius_is_the_mean_of_the_radius_over_the_tables_bearings(uniform):
+    """IsoCurves.mean_radius blends the table's means over bearing: the mean of the radius
+    at every bearing of the table, for times and percentiles inside and outside the table,
+    broadcast against each other."""
+    rng = np.random.default_rng(70 + uniform)
+    for curves in (ragged_curves(rng, uniform=uniform),
+                   ragged_curves(rng, uniform=uniform, nt=1)):
+        t0, t1 = float(curves.times_s[0]), float(curves.times_s[-1])
+        t = np.concatenate([rng.uniform(t0 - 300.0, t1 + 300.0, 5), curves.times_s[[0, -1]]])
+        p = np.concatenate([rng.uniform(-10.0, 110.0, 6), [0.0, 100.0]])
+        got = curves.mean_radius(t[:, None], p[None, :])
+        assert got.shape == (7, 8)
+        want = [[np.mean([_curve_radius_by_hand(curves, th, y, z)
+                          for th in curves.bearings_rad]) for z in p] for y in t]
+        assert_allclose(got, want, rtol=1e-12)
+        assert curves.mean_radius(t[1], p[2]) == pytest.approx(want[1][2], rel=1e-12)
 
 
 def test_effort_at_the_limit_is_interpolated_within_the_last_step():

@@ -55,6 +55,7 @@ class IsoCurves:
         self._dtheta = TWO_PI / nb
         # Padded copy so that bearing interpolation wraps without a modulo on the upper index.
         self._table = np.concatenate([self.radius_m, self.radius_m[:, :, :1]], axis=2)
+        self._mean_table = None  # radius_m's mean over bearing, built when first needed
 
     # ------------------------------------------------------------------ basic queries
     def _time_index(self, t):
@@ -135,10 +136,18 @@ class IsoCurves:
         return np.sum(np.hypot(seg[..., 0], seg[..., 1]), axis=-1).reshape(shape)
 
     def mean_radius(self, t, p):
-        """Mean over bearings of the p% radius at time ``t``."""
-        t = np.asarray(t, float)
-        p = np.asarray(p, float)
-        return np.mean(self.radius(self.bearings_rad, t[..., None], p[..., None]), axis=-1)
+        """Mean over the table's bearings of the p% radius at time ``t``.  The
+        interpolation is linear in the table, so this is the same blend in time and
+        percentile of the table's means over bearing (up to rounding), without a look-up
+        per bearing."""
+        i0, i1, f = self._time_index(t)
+        j0, j1, g = self._pct_index(p)
+        if self._mean_table is None:
+            self._mean_table = self.radius_m.mean(axis=2)
+        M = self._mean_table
+        r0 = (1 - g) * M[i0, j0] + g * M[i0, j1]
+        r1 = (1 - g) * M[i1, j0] + g * M[i1, j1]
+        return (1 - f) * r0 + f * r1
 
     def with_origin(self, lkp, time_offset_s: float = 0.0) -> 'IsoCurves':
         """The same curves re-centred on ``lkp`` with every time shifted by the offset

@@ -10,11 +10,11 @@ mission engine uses).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from wisar_coordinator.coverage import first_contacts, sample_trajectories
+from wisar_coordinator.coverage import first_contacts, sample_trajectories, target_boxes
 
 
 @dataclass
@@ -25,10 +25,18 @@ class EvalSet:
     times: np.ndarray
     xy: np.ndarray
     visible: np.ndarray
+    _boxes: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def n(self) -> int:
         return self.xy.shape[0]
+
+    def boxes(self) -> np.ndarray:
+        """The samples' block bounding boxes (:func:`.coverage.target_boxes`), built on the
+        first call: every plan scored on the set is checked against the same ones."""
+        if self._boxes is None:
+            self._boxes = target_boxes(self.xy)
+        return self._boxes
 
     def detections(self, trajectories, radii_m, uav_mask) -> np.ndarray:
         """First contact step ``(N, V)`` (-1: never) of every sample with every trajectory;
@@ -38,7 +46,8 @@ class EvalSet:
         vxy = sample_trajectories(trajectories, self.times)
         k, _ = first_contacts(vxy, self.xy, np.asarray(radii_m, float),
                               target_visible=self.visible,
-                              visibility_applies=np.asarray(uav_mask, bool))
+                              visibility_applies=np.asarray(uav_mask, bool),
+                              target_boxes=self.boxes())
         return k
 
 

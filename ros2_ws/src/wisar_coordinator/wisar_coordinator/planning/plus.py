@@ -427,7 +427,6 @@ class PlanScorer:
         self.w = np.ones(ev.n) if weights is None else np.asarray(weights, float)
         self.eta_factor = float(eta_factor)
         self.eta_extra_s = float(eta_extra_s)
-        self._tbox = None  # the samples' block boxes (coverage.target_boxes), when needed
 
     def uav_times(self, traj: Trajectory, radius_m: float, speed_mps: float,
                   target_speed_max_mps: float, *, compiled: bool = True) -> np.ndarray:
@@ -495,15 +494,13 @@ class PlanScorer:
     def ugv_times(self, trajs, radii_m) -> np.ndarray:
         """``(N, V)`` first time (s) each UGV meets each sample (``inf``: never)."""
         from wisar_coordinator.coverage import detection_times, first_contacts, \
-            sample_trajectories, target_boxes
+            sample_trajectories
 
         if not trajs:
             return np.full((self.ev.n, 0), np.inf)
         vxy = sample_trajectories(trajs, self.ev.times)
-        if self._tbox is None:  # the samples' boxes, built once for every call
-            self._tbox = target_boxes(self.ev.xy)
         k, frac = first_contacts(vxy, self.ev.xy, np.asarray(radii_m, float),
-                                 target_boxes=self._tbox)
+                                 target_boxes=self.ev.boxes())
         return detection_times(k, frac, self.ev.times)
 
     def team_score(self, uav_t, ugv_t, ugv_trajs, ugv_speeds_mps) -> float:

@@ -16,16 +16,20 @@ Three sub-problems:
    point it can reach soonest.  It then rides the propagating curve counter-clockwise: every
    ``step_s`` it solves eq. 18 for the bearing ``theta`` at which it arrives on the curve just
    in time, moving at its terrain-dependent speed (evaluated at its position along the
-   heading, eq. 17), by :func:`scipy.optimize.elementwise.find_root` on a bracket found by a
-   counter-clockwise scan from its own bearing: the first crossing is the nearest solution
-   in the counter-clockwise direction.  When the step would cross an obstacle the UGV takes
-   the grid shortest path to the first free point of the curve past the blocked stretch,
-   the one it can reach soonest (iterating on the curve's motion), and rides on from there.
+   heading, eq. 17), on a bracket found by a counter-clockwise scan from its own bearing:
+   the first crossing is the nearest solution in the counter-clockwise direction.  The
+   root is found by the secant method (:func:`scipy.optimize.newton`) from the bracket's
+   linear estimate, or, where that fails or leaves the bracket, by
+   :func:`scipy.optimize.elementwise.find_root` on the bracket.  When the step would cross
+   an obstacle the UGV takes the grid shortest path to the first free point of the curve
+   past the blocked stretch, the one it can reach soonest (iterating on the curve's
+   motion), and rides on from there.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -365,6 +369,23 @@ def _speed_factor(terrain, xy, heading):
     return ugv_slope_factor(slope)
 
 
+def _secant_roots(f, x0, args, tol=1e-9):
+    """Roots of ``f(x, *args)`` (vectorised) by the secant method from ``x0``
+    (:func:`scipy.optimize.newton`); NaN where it does not converge."""
+    from scipy.optimize import newton
+
+    if x0.size < 2:  # newton's scalar mode takes no arrays: pad to two lanes
+        r = _secant_roots(f, np.repeat(x0, 2), tuple(np.repeat(a, 2) for a in args), tol)
+        return r[:x0.size]
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)
+        try:
+            root, conv, _ = newton(f, x0, args=args, tol=tol, maxiter=30, full_output=True)
+        except RuntimeError:  # no lane converged
+            return np.full(x0.size, np.nan)
+    return np.where(conv & np.isfinite(root), root, np.nan)
+
+
 def _ride(curves, terrain, lanes: list[_Lane]):
     from scipy.optimize.elementwise import find_root
 
@@ -408,6 +429,7 @@ def _ride(curves, terrain, lanes: list[_Lane]):
             hi_ = np.flatnonzero(has)
             lo = scan[hi_, first[hi_] - 1]
             hi = scan[hi_, first[hi_]]
+            g_lo, g_hi = g[hi_, first[hi_] - 1], g[hi_, first[hi_]]
 
             def f(theta, x0, y0, tt, pp, vv, dd, gx, gy):
                 px, py = ops.point(theta, tt, pp)
@@ -424,11 +446,22 @@ def _ride(curves, terrain, lanes: list[_Lane]):
             else:
                 gg = terrain.gradient(xy0[hi_])
                 gx, gy = gg[:, 0], gg[:, 1]
-            res = find_root(f, (lo, hi), args=(xa[hi_], ya[hi_], t1[hi_], pa[hi_], va[hi_],
-                                               dt[hi_], gx, gy),
-                            tolerances=dict(xatol=1e-9, xrtol=1e-12))
-            th1[hi_] = res.x
-            px, py = ops.point(res.x, t1[hi_], pa[hi_])
+            args = (xa[hi_], ya[hi_], t1[hi_], pa[hi_], va[hi_], dt[hi_], gx, gy)
+            # The secant method from the root of the line through the scan's bracket
+            # (scipy.optimize.newton, vectorised: a few cheap iterations, as the gap is
+            # nearly linear in the bearing there), then Chandrupatla's bracketed method
+            # (find_root, robust but with a high cost per iteration) for any lane whose
+            # secant iteration fails or leaves its bracket.
+            mid = lo + (hi - lo) * (-g_lo / (g_hi - g_lo))
+            root = _secant_roots(f, mid, args)
+            bad = ~((root >= lo) & (root <= hi))
+            if bad.any():
+                b = np.flatnonzero(bad)
+                res = find_root(f, (lo[b], hi[b]), args=tuple(x[b] for x in args),
+                                tolerances=dict(xatol=1e-9, xrtol=1e-12))
+                root[b] = res.x
+            th1[hi_] = root
+            px, py = ops.point(root, t1[hi_], pa[hi_])
             x1[hi_], y1[hi_] = px, py
         off = np.flatnonzero(~has)
         if off.size:
