@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from planning_fixtures import analytic_curves
+from planning_fixtures import analytic_curves, tilted_plane
 from wisar_coordinator.planning import METHODS, TeamPlanOptions, plan_team
 from wisar_coordinator.planning.am1 import annuli
 from wisar_coordinator.planning.evaluate import make_eval_set
@@ -219,6 +219,34 @@ def test_am2_belief_steers_to_unsearched_mass(curves, flat):
     # It leaves the LKP for where the targets are (the curves are 0.15-1.05 m/s * t out).
     r = np.hypot(*tr.xy.T)
     assert np.median(r[len(r) // 2:]) > 0.15 * 3600
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_every_methods_ugvs_keep_to_their_speed_on_a_slope(curves, method):
+    """On the plane h = -0.1 x + 0.12 y a UGV may go east (a gentle descent) at its full
+    speed but north (uphill) at only exp(-0.48) of it (eq. 17): no step of any method's UGV
+    plan is faster than its speed times the factor along the step's heading, and the UGVs
+    do go uphill, at about that factor."""
+    from wisar_msgs_py.terrain import ugv_slope_factor
+
+    gx, gy = -0.1, 0.12
+    plane = tilted_plane(gx, gy, size_m=16000.0, res=40.0)
+    sc = _scenario(n_uav=1, n_ugv=2, t1=4200.0)
+    plan = plan_team(sc, curves, plane, method=method, options=FAST)
+    assert plan.success, plan.message
+    climbs = 0
+    for name in ('ugv_1', 'ugv_2'):
+        tr = plan.trajectories[name]
+        d = np.diff(tr.xy, axis=0)
+        dt = np.diff(tr.t)
+        moving = (dt > 0) & (np.hypot(d[:, 0], d[:, 1]) > 1e-6)
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        f = ugv_slope_factor(gx * np.cos(heading) + gy * np.sin(heading))
+        v = np.hypot(d[:, 0], d[:, 1]) / np.where(dt > 0, dt, 1.0)
+        # (1e-5: an approach is timed on the fixed point of its arrival, to 0.05 s)
+        assert np.all(v[moving] <= 5.0 * f[moving] * (1 + 1e-5)), name
+        climbs += int(np.sum(moving & (f < 0.8) & (v > 0.9 * 5.0 * f)))
+    assert climbs > 0
 
 
 def _bottleneck_check(curves, plan, pos, t, speed=50.0):

@@ -175,6 +175,17 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
     unit = np.stack([np.cos(heads), np.sin(heads)], axis=-1)
     cx = lo[0] + (np.arange(nx) + 0.5) * cell
     cy = lo[1] + (np.arange(ny) + 0.5) * cell
+    # Each vehicle's look-ahead: the sample points of a straight move along every heading,
+    # as offsets from where it is, shape (H, ns, 2).
+    ahead = {}
+    for v, kind in veh:
+        L = v.speed_mps * (o.horizon_uav_s if kind == 'uav' else o.horizon_ugv_s)
+        ns = max(2, int(math.ceil(L / (0.5 * cell))))
+        ahead[v.name] = (unit[:, None, :] * (L * (np.arange(ns) + 0.5) / ns)[None, :, None],
+                         L, ns)
+    ugv_names = [v.name for v, kind in veh if kind == 'ugv']
+    sloped = terrain is not None and not terrain.is_flat and bool(ugv_names)
+    blocking = terrain is not None and terrain.has_obstacles and bool(ugv_names)
 
     for k in range(n_dec):
         ta, tb = times[k], times[k + 1]
@@ -183,6 +194,21 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         i_now = k  # the particles' column of the decision time
         plans = {}
         grids = {}
+        fac_of = {}
+        if sloped:
+            # The UGVs' speed factor along every heading, 0 where the look-ahead meets an
+            # obstacle: one terrain look-up for all of them (it depends only on where each
+            # one is at the decision time).
+            here = np.array([pos[n] for n in ugv_names])
+            pts = np.concatenate([(pos[n] + ahead[n][0]).reshape(-1, 2) for n in ugv_names])
+            free = terrain.traversable(pts)
+            f_all = terrain.ugv_speed_factor(here[:, None, :], heads[None, :])  # (U, H)
+            at = 0
+            for u, n in enumerate(ugv_names):
+                m = ahead[n][0].shape[0] * ahead[n][2]
+                ok = free[at:at + m].reshape(len(heads), -1).all(axis=1)
+                at += m
+                fac_of[n] = np.where(ok, f_all[u], 0.0)
         for v, kind in veh:
             horizon = o.horizon_uav_s if kind == 'uav' else o.horizon_ugv_s
             j = min(i_now + int(round(0.5 * horizon / dt)), part.shape[1] - 1)
@@ -193,14 +219,9 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             g = grids[key]
             p = pos[v.name]
             speed = v.speed_mps
-            L = speed * horizon
-            ns = max(2, int(math.ceil(L / (0.5 * cell))))
-            sfrac = (np.arange(ns) + 0.5) / ns
-            pts = p[None, None, :] + unit[:, None, :] * (L * sfrac)[None, :, None]  # (H, ns, 2)
-            fac = np.ones(len(heads))
-            if kind == 'ugv' and terrain is not None and not terrain.is_flat:
-                ok = terrain.traversable(pts).all(axis=1)
-                fac = np.where(ok, terrain.ugv_speed_factor(p[None], heads)[0], 0.0)
+            off, L, ns = ahead[v.name]
+            pts = p[None, None, :] + off  # (H, ns, 2)
+            fac = fac_of.get(v.name, np.ones(len(heads))) if kind == 'ugv' else np.ones(len(heads))
             val, iy, ix, inside = lookup(g, pts)
             # Mass in the footprint: cell mass times the swept share of the cell.
             share = min(1.0, 2.0 * v.radius_m * (L / ns) / (cell * cell))
@@ -229,12 +250,15 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
                     f = float(terrain.ugv_speed_factor(p[None], np.array([hd]))[0])
                     nxt = p + direction * speed * f * (tb - ta)
                     step_speed = speed * f if terrain.traversable(nxt[None])[0] else 0.0
-            new = p + direction * step_speed * (tb - ta)
-            if kind == 'ugv' and terrain is not None and terrain.has_obstacles:
-                seg = p[None] + np.linspace(0, 1, 6)[:, None] * (new - p)[None]
-                if not terrain.traversable(seg).all():
-                    new = p.copy()
-            plans[v.name] = new
+            plans[v.name] = p + direction * step_speed * (tb - ta)
+        if blocking:
+            # A UGV whose move would cross an obstacle stays where it is.
+            a = np.array([pos[n] for n in ugv_names])
+            b = np.array([plans[n] for n in ugv_names])
+            seg = a[:, None] + np.linspace(0, 1, 6)[None, :, None] * (b - a)[:, None]
+            stuck = ~terrain.traversable(seg).all(axis=1)
+            for u in np.flatnonzero(stuck):
+                plans[ugv_names[u]] = a[u].copy()
         # Belief update: particles swept by a footprint over [ta, tb] are not there (every
         # vehicle's segment against every particle at once).
         ja, jb = i_now, min(i_now + 1, part.shape[1] - 1)

@@ -165,9 +165,17 @@ class GridPlanner:
         goal = np.asarray(goal_xy, float)
         c, inside = self.cell_of(goal)
         t = np.where(inside, dist[c], np.inf)
-        leg0 = float(np.hypot(*(self.centre(src) - np.asarray(start_xy, float)))) / self.speed
-        leg1 = np.hypot(*(goal - self.centre(c)).T) / self.speed
+        start = np.asarray(start_xy, float).reshape(1, 2)
+        leg0 = float(self.leg_time(start, self.centre(src)[None])[0])
+        flat_goal = goal.reshape(-1, 2)
+        leg1 = self.leg_time(self.centre(c).reshape(-1, 2), flat_goal).reshape(t.shape)
         return t + leg0 + leg1
+
+    def leg_time(self, a, b) -> np.ndarray:
+        """Travel times (s) of the straight legs ``a -> b`` (``(n, 2)`` each) between a
+        point and a cell centre, at the UGV's speed times the slope factor along each
+        leg (:func:`segment_time`; a leg spans at most part of a cell)."""
+        return segment_time(self.terrain, a, b, self.speed)
 
     def path(self, start_xy, goal_xy, limit_s: float = np.inf, smooth: bool = True,
              until_s: float = np.inf, goal_directed: bool = False):
@@ -197,9 +205,9 @@ class GridPlanner:
         chain = np.array(chain[::-1])
         pts = self.centre(chain)
         start = np.asarray(start_xy, float)
-        leg0 = float(np.hypot(*(pts[0] - start))) / self.speed
+        leg0, leg1 = (float(x) for x in self.leg_time(np.stack([start, pts[-1]]),
+                                                      np.stack([pts[0], goal])))
         times = leg0 + dist[chain]
-        leg1 = float(np.hypot(*(goal - pts[-1]))) / self.speed
         xy = np.concatenate([start[None], pts, goal[None]])
         dt = np.concatenate([[0.0], times, [times[-1] + leg1]])
         # Drop zero-length legs (a start or goal at a cell centre).
