@@ -41,7 +41,7 @@ import numpy as np
 
 from wisar_msgs_py.types import Trajectory
 
-from wisar_coordinator.coverage import segment_contact
+from wisar_coordinator.coverage import first_contacts
 from .team import TeamPlan, TeamPlanOptions, fit_window, setup
 
 
@@ -183,6 +183,8 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         ns = max(2, int(math.ceil(L / (0.5 * cell))))
         ahead[v.name] = (unit[:, None, :] * (L * (np.arange(ns) + 0.5) / ns)[None, :, None],
                          L, ns)
+    radii = np.array([float(v.radius_m) for v, _ in veh])
+    is_uav = np.array([kind == 'uav' for _, kind in veh])
     ugv_names = [v.name for v, kind in veh if kind == 'ugv']
     sloped = terrain is not None and not terrain.is_flat and bool(ugv_names)
     blocking = terrain is not None and terrain.has_obstacles and bool(ugv_names)
@@ -259,21 +261,21 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             stuck = ~terrain.traversable(seg).all(axis=1)
             for u in np.flatnonzero(stuck):
                 plans[ugv_names[u]] = a[u].copy()
-        # Belief update: particles swept by a footprint over [ta, tb] are not there (every
-        # vehicle's segment against every particle at once).
+        # Belief update: particles swept by a footprint over [ta, tb] are not there.  Only
+        # the particles still weighted can change; every vehicle's step is checked against
+        # all of them at once by the compiled swept-disk test (the UAVs see a particle only
+        # where it is visible at the nearer end of the step).
         ja, jb = i_now, min(i_now + 1, part.shape[1] - 1)
-        a0 = np.array([pos[v.name] for v, _ in veh])[:, None]
-        a1 = np.array([plans[v.name] for v, _ in veh])[:, None]
-        radii = np.array([float(v.radius_m) for v, _ in veh])[:, None]
-        hit, frac = segment_contact(a0, a1, part[None, :, ja], part[None, :, jb], radii)
-        is_uav = np.array([kind == 'uav' for _, kind in veh])
-        if is_uav.any():
-            near = np.where(np.nan_to_num(frac[is_uav]) > 0.5, visible[None, :, jb],
-                            visible[None, :, ja])
-            hit[is_uav] &= near
-        hit = hit.any(axis=0)
-        w[hit] = 0.0
-        swept[hit & (swept > tb)] = tb
+        alive = np.flatnonzero(w > 0)
+        if alive.size:
+            vxy = np.stack([np.array([pos[v.name] for v, _ in veh]),
+                            np.array([plans[v.name] for v, _ in veh])], axis=1)  # (V, 2, 2)
+            first, _ = first_contacts(vxy, part[alive][:, [ja, jb]], radii,
+                                      target_visible=visible[alive][:, [ja, jb]],
+                                      visibility_applies=is_uav)
+            hit = alive[(first >= 0).any(axis=1)]
+            w[hit] = 0.0
+            swept[hit[swept[hit] > tb]] = tb
         for name, new in plans.items():
             pos[name] = new
             paths[name].append((tb, *new))
