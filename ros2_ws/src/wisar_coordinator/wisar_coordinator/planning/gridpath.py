@@ -165,16 +165,18 @@ class GridPlanner:
         goal = np.asarray(goal_xy, float)
         c, inside = self.cell_of(goal)
         t = np.where(inside, dist[c], np.inf)
-        start = np.asarray(start_xy, float).reshape(1, 2)
-        leg0 = float(self.leg_time(start, self.centre(src)[None])[0])
-        flat_goal = goal.reshape(-1, 2)
-        leg1 = self.leg_time(self.centre(c).reshape(-1, 2), flat_goal).reshape(t.shape)
-        return t + leg0 + leg1
+        # the legs from the start to its cell's centre and from each goal's cell centre to
+        # the goal, timed together
+        legs = self.leg_time(np.concatenate([np.asarray(start_xy, float).reshape(1, 2),
+                                             self.centre(c).reshape(-1, 2)]),
+                             np.concatenate([self.centre(src).reshape(1, 2),
+                                             goal.reshape(-1, 2)]))
+        return t + legs[0] + legs[1:].reshape(t.shape)
 
     def leg_time(self, a, b) -> np.ndarray:
         """Travel times (s) of the straight legs ``a -> b`` (``(n, 2)`` each) between a
-        point and a cell centre, at the UGV's speed times the slope factor along each
-        leg (:func:`segment_time`; a leg spans at most part of a cell)."""
+        point and a cell centre, at the UGV's speed times the slope factor along each leg
+        (:func:`segment_time`)."""
         return segment_time(self.terrain, a, b, self.speed)
 
     def path(self, start_xy, goal_xy, limit_s: float = np.inf, smooth: bool = True,
