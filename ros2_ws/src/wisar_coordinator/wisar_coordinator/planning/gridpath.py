@@ -118,10 +118,13 @@ class GridPlanner:
 
     def nearest_free_cell(self, xy) -> int:
         """The free cell nearest a point (the point's own cell when it is free)."""
-        c, inside = self.cell_of(xy)
-        c = int(c)
-        if inside and not self.blocked.reshape(-1)[c]:
-            return c
+        x, y = (float(v) for v in np.asarray(xy, float).reshape(2))
+        ny, nx = self.shape
+        # the point's own cell as cell_of finds it, in Python floats (a path looks up two)
+        ix = math.floor((x - self.origin[0]) / self.res)
+        iy = math.floor((y - self.origin[1]) / self.res)
+        if 0 <= ix < nx and 0 <= iy < ny and not self.blocked[iy, ix]:
+            return iy * nx + ix
         free = np.flatnonzero(~self.blocked.reshape(-1))
         if free.size == 0:
             raise ValueError('GridPlanner: every cell of the window is blocked')
@@ -335,6 +338,7 @@ def segment_time(terrain, a, b, speed_mps: float, step_m: float | None = None, *
     pts = a[:, None] + s[None, :, None] * d[:, None]
     heading = np.arctan2(d[:, 1], d[:, 0])
     f = terrain.ugv_speed_factor(pts, heading[:, None])
-    with np.errstate(divide='ignore'):
-        inv = np.where(f > 0, 1.0 / np.where(f > 0, f, 1.0), np.inf)
+    blocked = f <= 0
+    inv = 1.0 / np.where(blocked, 1.0, f)
+    inv[blocked] = np.inf
     return length / speed_mps * inv.mean(axis=1)
