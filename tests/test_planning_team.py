@@ -243,8 +243,7 @@ def test_every_methods_ugvs_keep_to_their_speed_on_a_slope(curves, method):
         heading = np.arctan2(d[:, 1], d[:, 0])
         f = ugv_slope_factor(gx * np.cos(heading) + gy * np.sin(heading))
         v = np.hypot(d[:, 0], d[:, 1]) / np.where(dt > 0, dt, 1.0)
-        # (1e-5: an approach is timed on the fixed point of its arrival, to 0.05 s)
-        assert np.all(v[moving] <= 5.0 * f[moving] * (1 + 1e-5)), name
+        assert np.all(v[moving] <= 5.0 * f[moving] * (1 + 1e-9)), name
         climbs += int(np.sum(moving & (f < 0.8) & (v > 0.9 * 5.0 * f)))
     assert climbs > 0
 

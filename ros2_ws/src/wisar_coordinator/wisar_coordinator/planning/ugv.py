@@ -335,15 +335,19 @@ def _approach(curves, terrain, ln: _Lane, grids):
         g = grids.grid(o.speed_mps, _approach_window(curves, ln.start, ln.t0, [o.curve_pct],
                                                      o.speed_mps))
         xy, dt = g.path(ln.start, goal)
-        # Grid times, stretched onto the fixed-point arrival time.
-        scale = (float(tau[k]) / dt[-1]) if dt[-1] > 0 else 1.0
+        # Grid times, stretched onto the fixed-point arrival time; never squeezed: where the
+        # path to the point takes longer (by up to the fixed point's tolerance) the UGV
+        # arrives when the path gets it there.
+        arrive = max(float(tau[k]), float(dt[-1]))
+        scale = arrive / dt[-1] if dt[-1] > 0 else 1.0
+        t_join = min(ln.t0 + arrive, o.t_end_s)
         for pxy, pdt in zip(xy[1:], dt[1:]):
             tt = ln.t0 + pdt * scale
             if tt >= t_join - 1e-9:
                 break
             ln.add(tt, pxy, False)
         if t_join > ln.ts[-1] + 1e-9:
-            if t_join < ln.t0 + float(tau[k]) - 1e-9:  # cut short by t_end
+            if t_join < ln.t0 + arrive - 1e-9:  # cut short by t_end
                 tr = Trajectory(ln.t0 + dt * scale, xy)
                 ln.add(t_join, tr.position_at(t_join), False)
             else:
@@ -558,8 +562,10 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
         # go to the point whose travel time was found, just inside the curve, instead.
         goal, on_goal = (float(reached[k, 0]), float(reached[k, 1])), False
     xy, dt = g.path((x0, y0), goal)
-    scale = (float(tau[k]) / dt[-1]) if dt[-1] > 0 else 1.0
-    t_hit = t0 + float(tau[k])
+    # (stretched onto the fixed point's arrival time, never squeezed, as in _approach)
+    arrive = max(float(tau[k]), float(dt[-1]))
+    scale = arrive / dt[-1] if dt[-1] > 0 else 1.0
+    t_hit = t0 + arrive
     for pxy, pdt in zip(xy[1:-1], dt[1:-1]):
         tt = t0 + pdt * scale
         if tt >= min(t_hit, o.t_end_s) - 1e-9:
