@@ -16,6 +16,7 @@ import json
 import math
 import re
 import signal
+import warnings
 from pathlib import Path
 
 import pytest
@@ -125,6 +126,12 @@ CLI_RUNS = {
 }
 MAX_PARALLEL = 6
 RUN_DEADLINE_S = 60
+#: Times a command still running at the deadline is stopped and run again.  Fast DDS on this
+#: shared VM has been seen, in an occasional suite, to leave one `echo` (of the publisher's
+#: topic, type given) without a message for the whole minute: discovery with the publisher
+#: never completed.  A second run starts a fresh participant; a command that hangs twice
+#: fails the module.
+RUN_RETRIES = 1
 
 
 @pytest.fixture(scope='module')
@@ -149,17 +156,33 @@ def hz_run(module_procs, publisher):
 def cli(module_procs, publisher, hz_run):
     """Run every CLI_RUNS command (a few at a time) to completion; name -> finished Child."""
     pending = list(CLI_RUNS.items())
-    running, done = {}, {}
+    running, done, tries = {}, {}, {}
     while pending or running:
         while pending and len(running) < MAX_PARALLEL:
             name, args = pending.pop(0)
-            running[name] = module_procs.spawn([rosproc.ROS2, *args], name=f'ros2-{name}')
+            tries[name] = tries.get(name, 0) + 1
+            running[name] = module_procs.spawn([rosproc.ROS2, *args],
+                                               name=f'ros2-{name}-{tries[name]}')
 
         def someone_finished():
             return [name for name, child in running.items() if not child.running()]
 
-        for name in rosproc.wait_for(someone_finished, RUN_DEADLINE_S,
-                                     f'one of {sorted(running)} to exit'):
+        try:
+            ended = rosproc.wait_for(someone_finished, RUN_DEADLINE_S,
+                                     f'one of {sorted(running)} to exit')
+        except AssertionError:
+            stuck = sorted(running)
+            if any(tries[name] > RUN_RETRIES for name in stuck):
+                raise
+            for name in stuck:  # stopped as Ctrl-C would, then run again
+                child = running.pop(name)
+                warnings.warn(f'{name} still running after {RUN_DEADLINE_S} s: run again\n'
+                              f'{child.describe()}')
+                child.signal_group(signal.SIGINT)
+                child.wait_exit(10.0)
+                pending.append((name, CLI_RUNS[name]))
+            continue
+        for name in ended:
             done[name] = running.pop(name)
     return done
 
