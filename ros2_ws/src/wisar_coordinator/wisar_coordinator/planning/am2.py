@@ -223,7 +223,7 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             speed = v.speed_mps
             off, L, ns = ahead[v.name]
             pts = p[None, None, :] + off  # (H, ns, 2)
-            fac = fac_of.get(v.name, np.ones(len(heads))) if kind == 'ugv' else np.ones(len(heads))
+            fac = fac_of.get(v.name, np.ones(len(heads)))  # (fac_of: the UGVs on slopes)
             val, iy, ix, inside = lookup(g, pts)
             # Mass in the footprint: cell mass times the swept share of the cell.
             share = min(1.0, 2.0 * v.radius_m * (L / ns) / (cell * cell))
@@ -270,8 +270,9 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         if alive.size:
             vxy = np.stack([np.array([pos[v.name] for v, _ in veh]),
                             np.array([plans[v.name] for v, _ in veh])], axis=1)  # (V, 2, 2)
-            first, _ = first_contacts(vxy, part[alive][:, [ja, jb]], radii,
-                                      target_visible=visible[alive][:, [ja, jb]],
+            # (the step's two columns first, then the particles: no copy of whole paths)
+            first, _ = first_contacts(vxy, part[:, [ja, jb]][alive], radii,
+                                      target_visible=visible[:, [ja, jb]][alive],
                                       visibility_applies=is_uav)
             hit = alive[(first >= 0).any(axis=1)]
             w[hit] = 0.0
