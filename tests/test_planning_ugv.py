@@ -78,7 +78,9 @@ def test_eq18_arrives_just_in_time(circles):
     assert_allclose(steps[:-1], 10.0)
 
 
-def test_detour_round_an_obstacle(circles):
+def _obstacle_on_the_ride(circles):
+    """Flat ground with a 150 m obstacle where the 50 % ride from the LKP at 3600 s is at
+    5000 s: ``(terrain, options, obstacle centre)``."""
     base = Terrain.flat(12000, 20)
     o = UgvCurveOptions(speed_mps=5, radius_m=5, curve_pct=50, t_end_s=7200,
                         join_bearing_rad=0.0)
@@ -87,6 +89,11 @@ def test_detour_round_an_obstacle(circles):
     xs, ys = base.cell_centres()
     obs = np.hypot(xs[None, :] - c[0], ys[:, None] - c[1]) < 150
     ter = Terrain(base.origin_xy, 20, np.zeros(obs.shape), np.zeros(obs.shape, bool), obs)
+    return ter, o, c
+
+
+def test_detour_round_an_obstacle(circles):
+    ter, o, c = _obstacle_on_the_ride(circles)
     res = plan_ugv_curve(circles, ter, (0.0, 0.0), 3600.0, o)
     assert res.success, res.message
     assert len(res.detours) == 1
@@ -410,6 +417,88 @@ def test_approach_joins_the_curve_at_its_soonest_point(circles):
         best = min(T(b) for b in np.linspace(0, 2 * np.pi, 1440, endpoint=False))
         assert best - 1e-6 <= res.approach_s <= best * 1.002 + 0.5
         assert abs(float(circles.percentile_of(np.asarray(res.join_xy), res.t_join_s)) - p) < 1e-6
+
+
+def _hilly_with_a_wall(size_m=12000.0, res=20.0):
+    """A tilted plane with a wall of obstacle cells across the 50 % curve's east side."""
+    t = tilted_plane(-0.06, 0.08, size_m, res)
+    xs, ys = t.cell_centres()
+    wall = (np.abs(xs[None, :] - 1500.0) < 60.0) & (np.abs(ys[:, None]) < 900.0)
+    return Terrain(t.origin_xy, res, t.elevation_m, np.zeros(wall.shape, bool), wall)
+
+
+def test_grid_approach_times_are_each_targets_own_fixed_point(circles):
+    """On the grid each target's approach time is the fixed point of its own iteration:
+    computed in a batch or alone (on the same grid) it is the same, and it solves
+    tau = T(x_c(bearing, t0 + tau, p)) to the 0.05 s tolerance (where it converged)."""
+    from wisar_coordinator.planning.curveops import ops_for
+    from wisar_coordinator.planning.ugv import ApproachGrids, approach_times
+
+    ter = _hilly_with_a_wall()
+    start, t0, v = (-700.0, 300.0), 3600.0, 5.0
+    rng = np.random.default_rng(4)
+    tg = np.stack([rng.choice([20.0, 50.0, 80.0], 40), rng.uniform(0, 2 * np.pi, 40)], -1)
+    grids = ApproachGrids(ter)
+    tau, pts = approach_times(circles, ter, start, t0, v, tg, grids=grids)
+    fin = np.isfinite(tau)  # inf: the curve point lies in the wall when the UGV gets there
+    assert 30 <= fin.sum() < len(tg)
+    alone = np.array([approach_times(circles, ter, start, t0, v, tg[i:i + 1], grids=grids)[0][0]
+                      for i in range(len(tg))])
+    # the same to rounding (a batch's leg times are sampled as its longest leg needs)
+    assert_allclose(alone, tau, rtol=0, atol=1e-9)
+    assert len(grids._grids) == 1  # every call used the batch's grid
+    g = next(iter(grids._grids.values()))
+    x, y = ops_for(circles).point(tg[fin, 1], t0 + tau[fin], tg[fin, 0])
+    assert_allclose(np.stack([x, y], -1), pts[fin])
+    # the next iterate moves by less than the tolerance, but where the six iterations ran
+    # out first
+    assert np.mean(np.abs(g.time_to(start, pts[fin]) - tau[fin]) < 0.05) > 0.75
+
+
+def test_slot_times_kept_across_candidates_give_the_same_slots(circles):
+    """assign_slots with the approach times of every candidate's curves computed up front
+    (select_curves' memo) gives the slots and costs it gives on its own."""
+    from wisar_coordinator.planning.ugv import (ApproachGrids, UgvSpec, assign_slots,
+                                                slot_approach_times)
+
+    ter = _hilly_with_a_wall()
+    ugvs = [UgvSpec(f'ugv_{i}', v, 5.0, s) for i, (v, s) in enumerate(
+        [(5.0, (-700.0, 300.0)), (5.0, (-700.0, 300.0)), (5.0, (400.0, -900.0)),
+         (5.5, (400.0, -900.0))])]
+    t0 = 3600.0
+    memo, grids = {}, ApproachGrids(ter)
+    slot_approach_times(circles, ter, ugvs, t0, [25.0, 75.0, 12.5, 87.5], grids=grids,
+                        memo=memo)
+    assert len(memo) == 3 * 4  # three (start, speed) pairs: ugv_0 and ugv_1 share theirs
+    for pcts, counts in (((50.0,), (4,)), ((25.0, 75.0), (2, 2)), ((12.5, 50.0, 87.5), (1, 2, 1))):
+        with_memo = assign_slots(circles, ter, ugvs, t0, pcts, counts, grids=grids, memo=memo)
+        alone = assign_slots(circles, ter, ugvs, t0, pcts, counts, grids=grids)
+        assert with_memo[0] == alone[0]
+        assert_array_equal(with_memo[1], alone[1])
+    assert len(memo) == 3 * 5  # only the 50 % curve was new
+
+
+def test_rides_passing_one_obstacle_share_its_detour_grid(circles):
+    """UGVs riding into the same obstacle share one detour grid (windows rounded out to
+    DETOUR_WINDOW_M), whose window holds the detour's; each ride is the one it has alone."""
+    from wisar_coordinator.planning.ugv import DETOUR_WINDOW_M, ApproachGrids
+
+    ter, o, c = _obstacle_on_the_ride(circles)
+    grids = ApproachGrids(ter)
+    probs = [((0.0, 0.0), 3600.0, o), ((0.0, 0.0), 3610.0, o)]
+    both = plan_ugv_curves(circles, ter, probs, grids=grids)
+    assert [len(r.detours) for r in both] == [1, 1]
+    assert len(grids._detours) == 1
+    g = next(iter(grids._detours.values()))
+    x0, y0 = g.origin
+    ny, nx = g.shape
+    for v in (x0, y0, x0 + nx * g.res, y0 + ny * g.res):
+        assert v % DETOUR_WINDOW_M == 0.0
+    assert x0 < c[0] - 450 and x0 + nx * g.res > c[0] + 450  # the obstacle and 300 m round
+    for r, (start, t, opt) in zip(both, probs):
+        alone = plan_ugv_curve(circles, ter, start, t, opt)
+        assert_array_equal(alone.trajectory.xy, r.trajectory.xy)
+        assert_array_equal(alone.trajectory.t, r.trajectory.t)
 
 
 def test_eq15_against_a_hand_computed_table():

@@ -154,14 +154,21 @@ def _flat(terrain) -> bool:
     return terrain is None or terrain.is_flat
 
 
+#: Obstacle detours' grid windows are rounded out to multiples of this (m), so that the rides
+#: passing one obstacle share a grid (:meth:`ApproachGrids.detour_grid`).
+DETOUR_WINDOW_M = 200.0
+
+
 class ApproachGrids:
     """Grid planners shared by the approaches of one planning call (one per UGV speed and
-    window), so that UGVs leaving the same place share one Dijkstra run."""
+    window), so that UGVs leaving the same place share one Dijkstra run; and the grids of
+    its obstacle detours."""
 
     def __init__(self, terrain, resolution_m=None):
         self.terrain = terrain
         self.res = resolution_m or max(40.0, terrain.resolution_m)
         self._grids: dict = {}
+        self._detours: dict = {}
 
     def grid(self, speed, bbox) -> GridPlanner:
         # Windows are rounded out to 1 km so that nearby requests share one grid.
@@ -175,6 +182,20 @@ class ApproachGrids:
         g = GridPlanner(self.terrain, speed, (key[1] * q, key[2] * q, key[3] * q, key[4] * q),
                         self.res)
         self._grids[key] = g
+        return g
+
+    def detour_grid(self, speed, bbox, resolution_m) -> GridPlanner:
+        """The grid of an obstacle detour: ``bbox`` rounded out to :data:`DETOUR_WINDOW_M`,
+        at ``resolution_m``.  The UGVs (and the candidates of eq. 15) that pass the same
+        obstacle share it, and the Dijkstra runs from the same cell."""
+        q = DETOUR_WINDOW_M
+        key = (float(speed), float(resolution_m), math.floor(bbox[0] / q),
+               math.ceil(bbox[1] / q), math.floor(bbox[2] / q), math.ceil(bbox[3] / q))
+        g = self._detours.get(key)
+        if g is None:
+            g = GridPlanner(self.terrain, speed, (key[2] * q, key[3] * q, key[4] * q,
+                                                  key[5] * q), resolution_m)
+            self._detours[key] = g
         return g
 
 
@@ -214,13 +235,16 @@ def approach_times(curves, terrain, start_xy, t0_s, speed_mps, targets, *, grids
     grids = grids or ApproachGrids(terrain)
     g = grids.grid(speed_mps, _approach_window(curves, start, t0_s, np.unique(p), speed_mps))
     tau = np.zeros(k)
+    # Each target iterates until its own time moves by less than 0.05 s (or turns out
+    # unreachable), so a target's time does not depend on the others computed with it.
+    todo = np.arange(k)
     for _ in range(iterations):
-        x, y = ops.point(th, t0_s + np.where(np.isfinite(tau), tau, 0.0), p)
+        x, y = ops.point(th[todo], t0_s + tau[todo], p[todo])
         new = g.time_to(start, np.stack([x, y], axis=-1))
-        fin = np.isfinite(new) & np.isfinite(tau)
-        converged = np.all(np.abs(new[fin] - tau[fin]) < 0.05)
-        tau = new
-        if converged:
+        done = ~np.isfinite(new) | (np.abs(new - tau[todo]) < 0.05)
+        tau[todo] = new
+        todo = todo[~done]
+        if not todo.size:
             break
     x, y = ops.point(th, t0_s + np.where(np.isfinite(tau), tau, 0.0), p)
     return tau, np.stack([x, y], axis=-1)
@@ -281,7 +305,7 @@ def plan_ugv_curves(curves, terrain, problems, *, grids=None) -> list[UgvCurveRe
             ln.ok, ln.message, ln.riding = False, 'the start lies inside an obstacle', False
             continue
         _approach(curves, terrain, ln, grids)
-    _ride(curves, terrain, [ln for ln in lanes if ln.riding])
+    _ride(curves, terrain, [ln for ln in lanes if ln.riding], grids)
     out = []
     for ln in lanes:
         if ln.ts[-1] < ln.options.t_end_s - 1e-9:
@@ -390,7 +414,7 @@ def _secant_roots(f, x0, args, tol=1e-9):
     return np.where(conv & np.isfinite(root), root, np.nan)
 
 
-def _ride(curves, terrain, lanes: list[_Lane]):
+def _ride(curves, terrain, lanes: list[_Lane], grids=None):
     from scipy.optimize.elementwise import find_root
 
     if not lanes:
@@ -494,7 +518,7 @@ def _ride(curves, terrain, lanes: list[_Lane]):
             i = a[m]
             ln = lanes[i]
             if blocked[m]:
-                ok = _detour(curves, terrain, ln, xa[m], ya[m], ta[m], tha[m])
+                ok = _detour(curves, terrain, ln, xa[m], ya[m], ta[m], tha[m], grids)
                 if not ok:
                     t[i] = t_end[i]
                     continue
@@ -509,7 +533,7 @@ def _ride(curves, terrain, lanes: list[_Lane]):
         active = active[t[active] < t_end[active] - 1e-9]
 
 
-def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
+def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0, grids=None) -> bool:
     """Grid detour from ``(x0, y0)`` at ``t0`` around the obstacle ahead to the first free
     curve point past it that can be reached soonest; appends the path to the lane."""
     o = ln.options
@@ -540,7 +564,7 @@ def _detour(curves, terrain, ln: _Lane, x0, y0, t0, th0) -> bool:
     m = 300.0
     bbox = (span[:, 0].min() - m, span[:, 0].max() + m, span[:, 1].min() - m,
             span[:, 1].max() + m)
-    g = GridPlanner(terrain, o.speed_mps, bbox, res)
+    g = (grids or ApproachGrids(terrain)).detour_grid(o.speed_mps, bbox, res)
     tau = np.zeros(picks.size)
     for _ in range(5):
         px, py = ops.point(picks, t0 + tau, np.full(picks.size, o.curve_pct))
@@ -613,8 +637,39 @@ class CurveSelection:
 UNREACHABLE_S = 1e9
 
 
+def slot_approach_times(curves, terrain, ugvs, t0_s, curves_pct, *, grids=None,
+                        n_bearings: int = 72, memo=None) -> np.ndarray:
+    """Approach times (s) of each UGV to ``n_bearings`` evenly spaced join bearings of each
+    curve of ``curves_pct``: shape ``(UGVs, curves, n_bearings)`` (:func:`approach_times`,
+    elementwise, so a time does not depend on what is computed with it).  ``memo`` (a dict)
+    keeps ``(start, speed, percentile, n_bearings) -> times`` across the calls of one planning
+    step (the same curves, terrain and ``t0_s``): UGVs leaving the same place at the same
+    speed, and curves asked for again, are computed once."""
+    pcts = [float(p) for p in curves_pct]
+    memo = {} if memo is None else memo
+    th = TWO_PI * np.arange(n_bearings) / n_bearings
+    keys = list(dict.fromkeys((tuple(u.start), float(u.speed_mps)) for u in ugvs))
+    for start, v in keys:
+        new = [p for p in dict.fromkeys(pcts) if (start, v, p, n_bearings) not in memo]
+        if not new:
+            continue
+        tg = np.stack([np.repeat(new, n_bearings), np.tile(th, len(new))], axis=-1)
+        if _flat(terrain):
+            ops = ops_for(curves)
+            k = tg.shape[0]
+            tau = ops.intercept_time(tg[:, 1], tg[:, 0], np.full(k, start[0]),
+                                     np.full(k, start[1]), np.full(k, float(t0_s)),
+                                     np.full(k, v))
+        else:
+            tau, _ = approach_times(curves, terrain, start, t0_s, v, tg, grids=grids)
+        for j, p in enumerate(new):
+            memo[(start, v, p, n_bearings)] = tau[j * n_bearings:(j + 1) * n_bearings]
+    return np.stack([np.stack([memo[(tuple(u.start), float(u.speed_mps), p, n_bearings)]
+                               for p in pcts]) for u in ugvs])
+
+
 def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=None,
-                 n_bearings: int = 72, n_rotations: int = 24):
+                 n_bearings: int = 72, n_rotations: int = 24, memo=None):
     """UGV name -> slot ``(percentile, join bearing)``, and the cost matrix (UGVs x curves,
     seconds to the soonest point of each curve).
 
@@ -622,7 +677,8 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
     (:func:`~.assignment.min_time_assignment`, ``per_curve[j]`` places on curve ``j``; equal
     costs keep the team's order).  The UGVs of a curve then take evenly spaced join
     bearings, the set rotated (``n_rotations`` trials, the staggered :func:`curve_slots`
-    offset first) and matched to the UGVs so that their total approach time is least."""
+    offset first) and matched to the UGVs so that their total approach time is least.
+    ``memo``: as :func:`slot_approach_times`."""
     from .assignment import AssignmentResult, min_time_assignment
 
     pcts = [float(p) for p in curves_pct]
@@ -630,27 +686,8 @@ def assign_slots(curves, terrain, ugvs, t0_s, curves_pct, per_curve, *, grids=No
     if sum(counts) != len(ugvs):
         raise ValueError(f'{len(ugvs)} UGVs for {sum(counts)} curve slots')
     th = TWO_PI * np.arange(n_bearings) / n_bearings
-    T = np.empty((len(ugvs), len(pcts), n_bearings))
-    memo: dict = {}
-    tg = np.stack([np.repeat(pcts, n_bearings), np.tile(th, len(pcts))], axis=-1)
-    keys = list(dict.fromkeys((tuple(u.start), float(u.speed_mps)) for u in ugvs))
-    if _flat(terrain) and keys:
-        # Eq. 11 for every UGV start and target at once (elementwise, as approach_times).
-        ops = ops_for(curves)
-        k = tg.shape[0]
-        st = np.array([start for start, _ in keys], float)
-        tau = ops.intercept_time(np.tile(tg[:, 1], len(keys)), np.tile(tg[:, 0], len(keys)),
-                                 np.repeat(st[:, 0], k), np.repeat(st[:, 1], k),
-                                 np.full(k * len(keys), float(t0_s)),
-                                 np.repeat([v for _, v in keys], k).astype(float))
-        for m, key in enumerate(keys):
-            memo[key] = tau[m * k:(m + 1) * k].reshape(len(pcts), n_bearings)
-    for i, u in enumerate(ugvs):
-        key = (tuple(u.start), float(u.speed_mps))
-        if key not in memo:
-            tau, _ = approach_times(curves, terrain, u.start, t0_s, u.speed_mps, tg, grids=grids)
-            memo[key] = tau.reshape(len(pcts), n_bearings)
-        T[i] = memo[key]
+    T = slot_approach_times(curves, terrain, ugvs, t0_s, pcts, grids=grids,
+                            n_bearings=n_bearings, memo=memo)
     best_curve = T.min(axis=2)  # (ugvs, curves)
     cols = np.repeat(np.arange(len(pcts)), counts)
     res = min_time_assignment(best_curve[:, cols])
@@ -745,10 +782,15 @@ def select_curves(curves, terrain, ugvs, t0_s: float, t_end_s: float, evalset, *
     cands = []
     for n in range(1, n_max + 1):
         pcts, counts = counts_for(curves, n_g, mid_quantiles(n), t_mid)
-        if any(pcts == c[1] for c in cands):
-            continue
-        slots, _ = assign_slots(curves, terrain, ugvs, t0_s, pcts, counts, grids=grids)
-        cands.append((n, pcts, counts, slots))
+        if not any(pcts == c[1] for c in cands):
+            cands.append((n, pcts, counts))
+    # Every UGV's approach times to every candidate's curves, in one batch per UGV start.
+    memo: dict = {}
+    slot_approach_times(curves, terrain, ugvs, t0_s, [p for c in cands for p in c[1]],
+                        grids=grids, memo=memo)
+    cands = [(n, pcts, counts, assign_slots(curves, terrain, ugvs, t0_s, pcts, counts,
+                                            grids=grids, memo=memo)[0])
+             for n, pcts, counts in cands]
     ts = evalset.times
     sub = slice(None, None, max(1, int(round(60.0 / max(ts[1] - ts[0], 1e-9)))))
     sxy = evalset.xy[:400, sub]  # (N', S', 2): E_n is a mean, a subset of samples serves
