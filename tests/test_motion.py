@@ -194,3 +194,79 @@ def test_chunks_speeds_and_walker():
     assert np.all(np.hypot(*(w.xy - 5.0).T) <= w.speed_mps * 150 + 1e-9)
     with pytest.raises(ValueError, match='times_s'):
         simulate_paths(MODEL, None, 2, [10.0, 5.0], np.random.default_rng(0))
+
+
+def _twin_walks(terrain, n, start, lkp, runs, seed=21, max_turns=32):
+    """The same walk by the compiled loop and by the numpy passes: for each walker, the
+    positions of every run of ``runs`` (lists of report times, one after the other), its
+    state afterwards and the generator's next draw."""
+    out = []
+    for compiled in (True, False):
+        rng = np.random.default_rng(seed)
+        w = TargetWalker(MODEL, terrain, n, rng, start_xy=start, lkp=lkp, max_turns=max_turns)
+        assert w.compiled
+        pos = []
+        for times in runs:
+            times = np.asarray(times, float)
+            if compiled:
+                pos.append(w.run(times))
+            else:
+                p = np.empty((n, times.size, 2))
+                w._run_numpy(times, p)
+                w.t_s = float(times[-1])
+                pos.append(p)
+        state = {f: getattr(w, f).copy() for f in ('xy', 'heading_rad', 'remaining_m',
+                                                   'speed_mps', '_cos', '_sin', '_turns',
+                                                   '_wait')}
+        out.append((pos, state, w.t_s, rng.random()))
+    return out
+
+
+def _assert_same_walk(a, b):
+    for pa, pb in zip(a[0], b[0]):
+        assert pa.tobytes() == pb.tobytes()
+    for f in a[1]:
+        assert a[1][f].tobytes() == b[1][f].tobytes(), f
+    assert a[2] == b[2] and a[3] == b[3]  # the clock, and the generator where numpy left it
+
+
+def test_compiled_walk_is_the_numpy_walk_bit_for_bit():
+    """The compiled loop (walk_kernel) moves every target exactly as the numpy passes do
+    and leaves the generator in the same state: on flat ground, on generated ground with
+    slopes, trees and obstacles, on a small wooded hill the targets walk off, from the LKP
+    (uniform first headings) and from elsewhere, over several runs (a walk continued), with repeated report times."""
+    terr = _generated()
+    runs = [[0.0, 0.0, 7.5, 7.5, 400.0], np.arange(400.0, 2400.0, 5.0), [2400.0, 3600.0]]
+    # a small wooded hill that the targets walk off (outside the grid: flat and open)
+    m = 20
+    cc = -200 + (np.arange(m) + 0.5) * 20.0
+    hill = Terrain((-200.0, -200.0), 20.0, 30.0 - 1e-4 * (cc[None, :] ** 2 + cc[:, None] ** 2),
+                   np.ones((m, m), bool), np.zeros((m, m), bool))
+    cases = [(Terrain.flat(), (0.0, 0.0), (0.0, 0.0)), (None, (40.0, -30.0), (0.0, 0.0)),
+             (terr, (0.0, 0.0), (0.0, 0.0)), (terr, (300.0, -200.0), (0.0, 0.0)),
+             (hill, (10.0, 10.0), (0.0, 0.0))]
+    for terrain, start, lkp in cases:
+        a, b = _twin_walks(terrain, 300, start, lkp, runs)
+        _assert_same_walk(a, b)
+        assert np.ptp(a[0][1][:, -1], axis=0).min() > 500  # they did walk apart
+
+
+def test_compiled_walk_of_walled_in_targets_pauses_as_the_numpy_walk():
+    """Targets in a pocket of one free cell, their headings drifting into its corner: the
+    blocked steps, the retreats, the count of headings into obstacles and the pauses of the
+    compiled loop are the numpy passes' (the pauses do happen)."""
+    res, n = 10.0, 60
+    c = -300 + (np.arange(n) + 0.5) * res
+    wall = np.ones((n, n), bool)
+    wall[45, 45] = False  # the cell centred on (155, 155)
+    terr = Terrain((-300.0, -300.0), res, np.zeros((n, n)), np.zeros((n, n), bool), wall)
+    assert terr.traversable(np.array([155.0, 155.0]))
+    w = TargetWalker(MODEL, terr, 20, np.random.default_rng(21), start_xy=(155.0, 155.0),
+                     lkp=(0.0, 0.0), max_turns=4)
+    w.run(np.arange(0.0, 40.0, 1.0))
+    assert (w._wait > 0).any() or (w._turns > 0).any()
+    runs = [np.arange(0.0, 200.0, 1.0), [200.0, 203.5, 900.0]]
+    a, b = _twin_walks(terr, 20, (155.0, 155.0), (0.0, 0.0), runs, max_turns=4)
+    _assert_same_walk(a, b)
+    xy = np.concatenate([p.reshape(-1, 2) for p in a[0]])
+    assert np.all(np.abs(xy - 155.0) <= 5.0)  # never out of the cell

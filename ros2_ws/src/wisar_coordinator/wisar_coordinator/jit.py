@@ -4,7 +4,7 @@ The compiled kernels (:mod:`.planning.sweep_kernel`: the UAV sweeps and the curv
 radius look-up; :mod:`.contact_kernel`: the bulk detection check and the plan scorer's UAV
 sightings; :mod:`.planning.astar_kernel`: the grid's goal-directed search;
 :mod:`.planning.shortcut_kernel`: its paths' shortening; :mod:`.planning.serpentine_kernel`:
-``proposed_plus``'s UAV serpentines) use
+``proposed_plus``'s UAV serpentines; :mod:`.walk_kernel`: the lost-person walk) use
 ``njit(cache=True)``: the first process on a machine compiles them (a few seconds, see
 docs/planners.md, "Re-plan cost") and writes the machine code beside the source, in
 ``__pycache__``; every later process loads it.  numba falls back to a per-user folder when
@@ -90,6 +90,12 @@ def warm():
     from .planning.gridpath import GridPlanner
     flat = Terrain.flat(200.0, 20.0)
     GridPlanner(flat, 1.0, flat.extent).path((-50.0, -50.0), (50.0, 50.0), goal_directed=True)
+    from wisar_msgs_py.scenario import MotionModel
+    from .motion import simulate_paths
+    corner = np.zeros((10, 10), bool)
+    corner[0, 0] = True
+    wood = Terrain((-100.0, -100.0), 20.0, np.zeros((10, 10)), np.ones((10, 10), bool), corner)
+    simulate_paths(MotionModel(), wood, 2, [0.0, 10.0], np.random.default_rng(0))
 
 
 if __name__ == '__main__':

@@ -227,6 +227,46 @@ class TargetWalker:
         if self.n == 0:
             self.t_s = float(times[-1])
             return out
+        if self.compiled:
+            out = self._run_compiled(times)
+        else:
+            self._run_numpy(times, out)
+        self.t_s = float(times[-1])
+        return out
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`run` uses the compiled loop (:mod:`.walk_kernel`: the same walk,
+        bit for bit): for this class itself, drawing from a ``numpy.random.Generator``,
+        without a segment record."""
+        return (type(self) is TargetWalker and self._log is None
+                and isinstance(self.rng, np.random.Generator))
+
+    def _run_compiled(self, times):
+        from wisar_msgs_py.terrain import _TOBLER_FLAT, FOREST_WALK_FACTOR
+
+        from .walk_kernel import walk
+
+        tr = self.terrain
+        if self._exact_flat:
+            geo = (0.0, 0.0, 1.0, 1, 1, np.zeros(1), np.zeros(1), np.zeros(1, bool),
+                   np.zeros(1, bool))
+        else:
+            ny, nx = tr.shape
+            geo = (float(tr.origin_xy[0]), float(tr.origin_xy[1]), float(tr.resolution_m),
+                   int(nx), int(ny), tr._gx, tr._gy, tr._trees_flat,
+                   np.ascontiguousarray(tr.obstacles).ravel())
+        return walk(times, self.xy, self.heading_rad, self.remaining_m, self._cos, self._sin,
+                    self._turns, self._wait, self.speed_mps, float(self.t_s),
+                    float(self.lkp[0]), float(self.lkp[1]), self.sigma, self.d_max,
+                    self.max_turns, self.rng, self._exact_flat, bool(self._obst),
+                    bool(tr is not None and tr.has_trees), *geo, _TOBLER_FLAT,
+                    FOREST_WALK_FACTOR, EDGE_EPS_M, STUCK_WAIT_S)
+
+    def _run_numpy(self, times, out):
+        """The walk as numpy passes over the targets (the reference the compiled loop
+        follows; subclasses that draw otherwise use it)."""
+        K = times.size
         k = np.zeros(self.n, dtype=np.intp)  # next report of each target
         tcur = np.full(self.n, self.t_s)  # each target's own clock
         tau = np.maximum(times[0] - tcur, 0.0)  # time to its next report
@@ -292,8 +332,6 @@ class TargetWalker:
                     more = more[k[more] < K]
                 tau[more] = times[k[more]] - tcur[more]
             active = active[k[active] < K]
-        self.t_s = float(times[-1])
-        return out
 
     def advance(self, dt_s: float) -> np.ndarray:
         """Walk every target for ``dt_s`` seconds; returns the new positions (n, 2)."""
