@@ -196,14 +196,15 @@ def test_chunks_speeds_and_walker():
         simulate_paths(MODEL, None, 2, [10.0, 5.0], np.random.default_rng(0))
 
 
-def _twin_walks(terrain, n, start, lkp, runs, seed=21, max_turns=32):
-    """The same walk by the compiled loop and by the numpy passes: for each walker, the
+def _twin_walks(terrain, n, start, lkp, runs, seed=21, max_turns=32, record=False):
+    """The same walk by the compiled passes and by the numpy passes: for each walker, the
     positions of every run of ``runs`` (lists of report times, one after the other), its
-    state afterwards and the generator's next draw."""
+    state afterwards (with ``record``, its segments too) and the generator's next draw."""
     out = []
     for compiled in (True, False):
         rng = np.random.default_rng(seed)
-        w = TargetWalker(MODEL, terrain, n, rng, start_xy=start, lkp=lkp, max_turns=max_turns)
+        w = TargetWalker(MODEL, terrain, n, rng, start_xy=start, lkp=lkp, max_turns=max_turns,
+                         record_segments=record)
         assert w.compiled
         pos = []
         for times in runs:
@@ -218,6 +219,10 @@ def _twin_walks(terrain, n, start, lkp, runs, seed=21, max_turns=32):
         state = {f: getattr(w, f).copy() for f in ('xy', 'heading_rad', 'remaining_m',
                                                    'speed_mps', '_cos', '_sin', '_turns',
                                                    '_wait')}
+        if record:
+            sg = w.segments()
+            state.update(seg_t=sg.start_t_s, seg_xy=sg.start_xy, seg_h=sg.heading_rad,
+                         seg_l=sg.length_m, seg_n=sg.count)
         out.append((pos, state, w.t_s, rng.random()))
     return out
 
@@ -231,8 +236,9 @@ def _assert_same_walk(a, b):
 
 
 def test_compiled_walk_is_the_numpy_walk_bit_for_bit():
-    """The compiled loop (walk_kernel) moves every target exactly as the numpy passes do
-    and leaves the generator in the same state: on flat ground, on generated ground with
+    """The compiled passes (walk_kernel) move every target exactly as the numpy passes do,
+    draw the same segments (recorded alike) and leave the generator in the same state: on
+    flat ground, on generated ground with
     slopes, trees and obstacles, on a small wooded hill the targets walk off, from the LKP
     (uniform first headings) and from elsewhere, over several runs (a walk continued), with repeated report times."""
     terr = _generated()
@@ -245,16 +251,31 @@ def test_compiled_walk_is_the_numpy_walk_bit_for_bit():
     cases = [(Terrain.flat(), (0.0, 0.0), (0.0, 0.0)), (None, (40.0, -30.0), (0.0, 0.0)),
              (terr, (0.0, 0.0), (0.0, 0.0)), (terr, (300.0, -200.0), (0.0, 0.0)),
              (hill, (10.0, 10.0), (0.0, 0.0))]
-    for terrain, start, lkp in cases:
-        a, b = _twin_walks(terrain, 300, start, lkp, runs)
+    for j, (terrain, start, lkp) in enumerate(cases):
+        a, b = _twin_walks(terrain, 300, start, lkp, runs, record=j == 3)
         _assert_same_walk(a, b)
         assert np.ptp(a[0][1][:, -1], axis=0).min() > 500  # they did walk apart
+
+
+def test_compiled_walk_with_per_target_streams_is_the_numpy_walk(monkeypatch):
+    """The world's walker, which serves each target's draws from its own stream, walks the
+    same paths with the compiled passes as with the numpy passes."""
+    from wisar_sim.world import sample_target_paths
+
+    terr = _generated()
+    times = np.arange(0.0, 3600.0, 1.0)
+    streams = lambda: [np.random.default_rng(s) for s in range(7)]  # noqa: E731
+    a = sample_target_paths(MODEL, terr, times, streams(), start_xy=(300.0, -200.0))
+    monkeypatch.setattr(TargetWalker, 'compiled', False)
+    b = sample_target_paths(MODEL, terr, times, streams(), start_xy=(300.0, -200.0))
+    assert a.tobytes() == b.tobytes()
+    assert np.ptp(a[:, -1], axis=0).min() > 100
 
 
 def test_compiled_walk_of_walled_in_targets_pauses_as_the_numpy_walk():
     """Targets in a pocket of one free cell, their headings drifting into its corner: the
     blocked steps, the retreats, the count of headings into obstacles and the pauses of the
-    compiled loop are the numpy passes' (the pauses do happen)."""
+    compiled passes are the numpy passes' (the pauses do happen)."""
     res, n = 10.0, 60
     c = -300 + (np.arange(n) + 0.5) * res
     wall = np.ones((n, n), bool)

@@ -109,7 +109,7 @@ class TargetWalker:
             raise ValueError(f'd_max_m must be positive, got {self.d_max!r}')
         self.max_turns = int(max_turns)
         start = np.asarray(start_xy, dtype=float)
-        self.xy = np.array(np.broadcast_to(start, (self.n, 2)), dtype=float)
+        self.xy = np.array(np.broadcast_to(start, (self.n, 2)), dtype=float, order='C')
         if terrain is not None and terrain.has_obstacles and self.n:
             if not np.all(terrain.traversable(self.xy)):
                 raise ValueError(f'start_xy: inside an obstacle: {start.tolist()}')
@@ -228,26 +228,24 @@ class TargetWalker:
             self.t_s = float(times[-1])
             return out
         if self.compiled:
-            out = self._run_compiled(times)
+            self._run_compiled(times, out)
         else:
             self._run_numpy(times, out)
         self.t_s = float(times[-1])
         return out
 
-    @property
-    def compiled(self) -> bool:
-        """Whether :meth:`run` uses the compiled loop (:mod:`.walk_kernel`: the same walk,
-        bit for bit): for this class itself, drawing from a ``numpy.random.Generator``,
-        without a segment record."""
-        return (type(self) is TargetWalker and self._log is None
-                and isinstance(self.rng, np.random.Generator))
+    #: Whether :meth:`run` uses the compiled passes (:mod:`.walk_kernel`: the same walk, bit
+    #: for bit); False selects the numpy passes, the reference.
+    compiled = True
 
-    def _run_compiled(self, times):
+    def _run_compiled(self, times, out):
         from wisar_msgs_py.terrain import _TOBLER_FLAT, FOREST_WALK_FACTOR
 
-        from .walk_kernel import walk
+        from .walk_kernel import walk_passes
 
         tr = self.terrain
+        if not self.xy.flags.c_contiguous:  # the kernel's one layout, and updated in place
+            self.xy = np.ascontiguousarray(self.xy)
         if self._exact_flat:
             geo = (0.0, 0.0, 1.0, 1, 1, np.zeros(1), np.zeros(1), np.zeros(1, bool),
                    np.zeros(1, bool))
@@ -256,12 +254,23 @@ class TargetWalker:
             geo = (float(tr.origin_xy[0]), float(tr.origin_xy[1]), float(tr.resolution_m),
                    int(nx), int(ny), tr._gx, tr._gy, tr._trees_flat,
                    np.ascontiguousarray(tr.obstacles).ravel())
-        return walk(times, self.xy, self.heading_rad, self.remaining_m, self._cos, self._sin,
-                    self._turns, self._wait, self.speed_mps, float(self.t_s),
-                    float(self.lkp[0]), float(self.lkp[1]), self.sigma, self.d_max,
-                    self.max_turns, self.rng, self._exact_flat, bool(self._obst),
-                    bool(tr is not None and tr.has_trees), *geo, _TOBLER_FLAT,
-                    FOREST_WALK_FACTOR, EDGE_EPS_M, STUCK_WAIT_S)
+        rest = (self.xy, self.remaining_m, self._cos, self._sin, self._turns, self._wait,
+                self.speed_mps, self.max_turns, self._exact_flat, bool(self._obst),
+                bool(tr is not None and tr.has_trees), *geo, _TOBLER_FLAT,
+                FOREST_WALK_FACTOR, EDGE_EPS_M, STUCK_WAIT_S)
+        k = np.zeros(self.n, dtype=np.int64)  # next report of each target
+        tcur = np.full(self.n, self.t_s)  # each target's own clock
+        tau = np.maximum(times[0] - tcur, 0.0)  # time to its next report
+        active = np.arange(self.n, dtype=np.int64)
+        fin = np.empty(self.n, dtype=np.int64)
+        na, finish = self.n, False
+        while True:
+            nf, na = walk_passes(times, out, k, tcur, tau, active, na, finish, fin, *rest)
+            if nf == 0:
+                return
+            idx = fin[:nf].copy()
+            self._new_segments(idx, tcur[idx] if self._log is not None else None)
+            finish = True
 
     def _run_numpy(self, times, out):
         """The walk as numpy passes over the targets (the reference the compiled loop

@@ -3,22 +3,18 @@
 The numpy loop advances every target by one piece (to its cell edge, its segment's end or
 its next report) per pass, and a pass costs some forty numpy calls whatever the number of
 targets: a walk of 3600 s reported every 5 s takes over a thousand passes, and for the few
-hundred model samples a planner draws the fixed cost of the calls is the whole cost.  This
-kernel runs the very same passes as scalar code compiled by numba: in each pass it moves the
-same targets by the same arithmetic, in the same order of operations, and draws the new
-segments of the targets whose segments ended from the same ``numpy.random.Generator`` in the
-same order (numba's Generator methods consume the bit generator as numpy's do), so the
-positions and the generator's state afterwards are the numpy loop's, bit for bit (the tests
-compare the two on flat ground, slopes, trees and obstacles).
-
-It serves :class:`.motion.TargetWalker` itself; a subclass that draws its randomness
-otherwise (the simulated world's per-target streams) and a walker that records its segments
-use the numpy loop.
+hundred model samples a planner draws (or the one or two targets of a mission) the fixed
+cost of the calls is the whole cost.  :func:`walk_passes` runs the very same passes as
+scalar code compiled by numba: in each pass it moves the same targets by the same
+arithmetic, in the same order of operations.  It returns to the walker after the moves of
+any pass in which segments ended; the walker draws their next segments
+(:meth:`.motion.TargetWalker._new_segments`, in numpy, from its generator or its per-target
+streams) and calls it again to finish the pass.  So the positions, the draws and the
+generator's state afterwards are the numpy loop's, bit for bit (the tests compare the two
+on flat ground, slopes, trees and obstacles, and with walled-in targets that pause).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from .jit import njit
@@ -37,23 +33,44 @@ def _blocked_at(x, y, ox, oy, res, nx, ny, obstacles):
 
 
 @njit(cache=True)
-def walk(times, xy, heading, remaining, cos_h, sin_h, turns, wait, speed, t_s, lkp0, lkp1,
-         sigma, d_max, max_turns, rng, exact_flat, obst, has_trees, ox, oy, res, nx, ny,
-         gx, gy, trees, obstacles, tobler_flat, forest_factor, edge_eps, stuck_wait):
-    """Walk the targets (state arrays, updated in place) on to each of ``times`` (see
-    :meth:`.motion.TargetWalker.run`); returns the positions ``(n, K, 2)``."""
-    n = xy.shape[0]
+def _reports(times, xy, out, k, tcur, tau, active, na):
+    """A pass's reports (targets whose time to the next report is used up) and the targets
+    still walking after it: returns their count (``active[:count]``)."""
     K = times.size
-    out = np.empty((n, K, 2))
-    k = np.zeros(n, np.int64)
-    tcur = np.full(n, t_s)
-    tau = np.empty(n)
-    for i in range(n):
-        tau[i] = max(times[0] - tcur[i], 0.0)
-    active = np.arange(n)
-    na = n
-    fin = np.empty(n, np.int64)
-    two_pi = 2.0 * math.pi
+    for j in range(na):
+        i = active[j]
+        if tau[i] <= 0.0:
+            kr = k[i]
+            out[i, kr, 0] = xy[i, 0]
+            out[i, kr, 1] = xy[i, 1]
+            tcur[i] = times[kr]
+            k[i] = kr + 1
+            while k[i] < K and times[k[i]] <= tcur[i]:  # later reports at the same time
+                out[i, k[i], 0] = xy[i, 0]
+                out[i, k[i], 1] = xy[i, 1]
+                k[i] += 1
+            if k[i] < K:
+                tau[i] = times[k[i]] - tcur[i]
+    m = 0
+    for j in range(na):
+        if k[active[j]] < K:
+            active[m] = active[j]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def walk_passes(times, out, k, tcur, tau, active, na, finish_pass, fin, xy, remaining,
+                cos_h, sin_h, turns, wait, speed, max_turns, exact_flat, obst, has_trees,
+                ox, oy, res, nx, ny, gx, gy, trees, obstacles, tobler_flat, forest_factor,
+                edge_eps, stuck_wait):
+    """Run the walk's passes (see :meth:`.motion.TargetWalker.run`; the state arrays are
+    updated in place; ``active[:na]`` the targets still walking) until a pass ends
+    segments: returns ``(nf, na)`` with the targets whose segments ended in ``fin[:nf]``,
+    their next segments to be drawn before the call that finishes the pass
+    (``finish_pass``); ``nf = 0`` when every target has made its last report."""
+    if finish_pass:
+        na = _reports(times, xy, out, k, tcur, tau, active, na)
     while na > 0:
         nf = 0
         for j in range(na):
@@ -91,7 +108,7 @@ def walk(times, xy, heading, remaining, cos_h, sin_h, turns, wait, speed, t_s, l
                 slope = gx[cell] * c + gy[cell] * s
                 if not inside:
                     slope = 0.0
-                f = math.exp(-3.5 * abs(slope + 0.05)) / tobler_flat
+                f = np.exp(-3.5 * abs(slope + 0.05)) / tobler_flat
                 if has_trees and trees[cell] and inside:
                     f = f * forest_factor
                 v = speed[i] * f
@@ -139,51 +156,6 @@ def walk(times, xy, heading, remaining, cos_h, sin_h, turns, wait, speed, t_s, l
                 fin[nf] = i
                 nf += 1
         if nf > 0:
-            # the next segments, drawn as TargetWalker._new_segments draws them
-            noise = rng.standard_normal(nf)
-            h = np.empty(nf)
-            m = 0
-            for j in range(nf):
-                i = fin[j]
-                rx = xy[i, 0] - lkp0
-                ry = xy[i, 1] - lkp1
-                h[j] = math.atan2(ry, rx) + sigma * noise[j]
-                if rx == 0.0 and ry == 0.0:
-                    m += 1
-            if m > 0:
-                u = rng.uniform(0.0, two_pi, m)
-                q = 0
-                for j in range(nf):
-                    i = fin[j]
-                    if xy[i, 0] - lkp0 == 0.0 and xy[i, 1] - lkp1 == 0.0:
-                        h[j] = u[q]
-                        q += 1
-            lengths = rng.uniform(0.0, d_max, nf)
-            for j in range(nf):
-                i = fin[j]
-                heading[i] = h[j]
-                cos_h[i] = math.cos(h[j])
-                sin_h[i] = math.sin(h[j])
-                remaining[i] = lengths[j]
-        # reports: targets whose time to the next report is used up
-        for j in range(na):
-            i = active[j]
-            if tau[i] <= 0.0:
-                kr = k[i]
-                out[i, kr, 0] = xy[i, 0]
-                out[i, kr, 1] = xy[i, 1]
-                tcur[i] = times[kr]
-                k[i] = kr + 1
-                while k[i] < K and times[k[i]] <= tcur[i]:  # later reports at the same time
-                    out[i, k[i], 0] = xy[i, 0]
-                    out[i, k[i], 1] = xy[i, 1]
-                    k[i] += 1
-                if k[i] < K:
-                    tau[i] = times[k[i]] - tcur[i]
-        m = 0
-        for j in range(na):
-            if k[active[j]] < K:
-                active[m] = active[j]
-                m += 1
-        na = m
-    return out
+            return nf, na
+        na = _reports(times, xy, out, k, tcur, tau, active, na)
+    return 0, 0
