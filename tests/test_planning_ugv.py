@@ -201,6 +201,27 @@ def _rough_terrain(seed=7, n=60, res=25.0):
     return Terrain((-half, -half), res, z, trees, obs)
 
 
+def test_compiled_leg_times_are_the_numpy_leg_times():
+    """segment_time's compiled loop gives numpy's leg times bit for bit (the same samples,
+    cells, eq. 17 factors and mean): on rough ground with woods and walls, legs inside it,
+    across walls (inf) and out of the grid (flat beyond), short and long, given a sample
+    count or a step; and on flat ground."""
+    from wisar_coordinator.planning.gridpath import segment_time, segment_time_reference
+
+    ter = _rough_terrain(seed=5)
+    rng = np.random.default_rng(8)
+    a = rng.uniform(-1000.0, 1000.0, (300, 2))
+    b = a + rng.normal(0.0, 1.0, (300, 2)) * rng.choice([5.0, 40.0, 400.0], (300, 1))
+    t = segment_time(ter, a, b, 3.0)
+    assert t.tobytes() == segment_time_reference(ter, a, b, 3.0).tobytes()
+    assert np.isinf(t).sum() > 20 and np.isfinite(t).sum() > 100
+    for kw in ({'samples': 3}, {'step_m': 7.0}):
+        assert segment_time(ter, a[:40], b[:40], 2.5, **kw).tobytes() == \
+            segment_time_reference(ter, a[:40], b[:40], 2.5, **kw).tobytes()
+    flat = Terrain.flat(2000.0, 20.0)
+    assert_array_equal(segment_time(flat, a, b, 3.0), np.hypot(*(b - a).T) / 3.0)
+
+
 def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
     ter = _rough_terrain()
     assert ter.has_obstacles and not ter.is_flat

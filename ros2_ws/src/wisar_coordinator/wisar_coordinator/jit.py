@@ -96,6 +96,8 @@ def warm():
     corner[0, 0] = True
     wood = Terrain((-100.0, -100.0), 20.0, np.zeros((10, 10)), np.ones((10, 10), bool), corner)
     simulate_paths(MotionModel(), wood, 2, [0.0, 10.0], np.random.default_rng(0))
+    from .planning.gridpath import segment_time
+    segment_time(wood, np.zeros((1, 2)), np.ones((1, 2)), 1.0)
 
 
 if __name__ == '__main__':

@@ -252,8 +252,7 @@ class TargetWalker:
         else:
             ny, nx = tr.shape
             geo = (float(tr.origin_xy[0]), float(tr.origin_xy[1]), float(tr.resolution_m),
-                   int(nx), int(ny), tr._gx, tr._gy, tr._trees_flat,
-                   np.ascontiguousarray(tr.obstacles).ravel())
+                   int(nx), int(ny), tr._gx, tr._gy, tr._trees_flat, tr._obstacles_flat)
         rest = (self.xy, self.remaining_m, self._cos, self._sin, self._turns, self._wait,
                 self.speed_mps, self.max_turns, self._exact_flat, bool(self._obst),
                 bool(tr is not None and tr.has_trees), *geo, _TOBLER_FLAT,

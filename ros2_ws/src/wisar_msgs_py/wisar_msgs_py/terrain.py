@@ -93,7 +93,10 @@ class Terrain:
         self._grad = np.stack([gx, gy], axis=-1)  # (ny, nx, 2): dh/dx, dh/dy
         self._gx = np.ascontiguousarray(gx).ravel()  # flat copies for fast gathers
         self._gy = np.ascontiguousarray(gy).ravel()
-        self._trees_flat = self.trees.ravel()
+        # writable flat copies (the compiled loops take them; numba compiles read-only arrays
+        # apart)
+        self._trees_flat = np.array(self.trees.reshape(-1))
+        self._obstacles_flat = np.array(self.obstacles.reshape(-1))
         self.is_flat = bool(not self.trees.any() and not self.obstacles.any()
                             and np.ptp(self.elevation_m) == 0.0)
         self.has_trees = bool(self.trees.any())

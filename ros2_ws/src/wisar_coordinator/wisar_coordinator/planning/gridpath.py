@@ -319,21 +319,47 @@ def segments_free(terrain, a, b, step_m: float | None = None, *,
     return np.all(terrain.traversable(pts), axis=1)
 
 
+def _legs(terrain, a, b, step_m, samples):
+    """``(a, b, d, length, samples)`` of legs ``a -> b`` for :func:`segment_time` (the
+    sample count as the longest leg needs, unless given)."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    if samples is None and not (terrain is None or terrain.is_flat):
+        step = step_m or 0.5 * terrain.resolution_m
+        samples = _leg_samples(float(length.max(initial=0.0)), step, False)
+    return a, b, d, length, samples
+
+
 def segment_time(terrain, a, b, speed_mps: float, step_m: float | None = None, *,
                  samples: int | None = None) -> np.ndarray:
     """Travel time (s) of straight legs ``a -> b`` (``(n, 2)`` each) at ``speed_mps`` scaled
     by the terrain's UGV speed factor along the leg (sampled every ``step_m``, default half a
     terrain cell, at the midpoints of as many equal pieces as the longest leg needs, or of
-    ``samples`` pieces); ``inf`` where a sample is impassable."""
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    d = b - a
-    length = np.hypot(d[:, 0], d[:, 1])
+    ``samples`` pieces); ``inf`` where a sample is impassable.  On terrain, the compiled loop
+    of :func:`.shortcut_kernel.segment_times`: :func:`segment_time_reference`'s samples,
+    cells, factors and mean, so its times bit for bit (tested)."""
+    a, b, d, length, samples = _legs(terrain, a, b, step_m, samples)
     if terrain is None or terrain.is_flat:
         return length / speed_mps
-    if samples is None:
-        step = step_m or 0.5 * terrain.resolution_m
-        samples = _leg_samples(float(length.max(initial=0.0)), step, False)
+    from wisar_msgs_py import terrain as T
+
+    from .shortcut_kernel import segment_times
+    ny, nx = terrain.shape
+    return segment_times(np.ascontiguousarray(a), np.ascontiguousarray(b), int(samples),
+                         float(speed_mps), terrain._gx, terrain._gy, terrain._obstacles_flat,
+                         terrain.has_obstacles, float(terrain.origin_xy[0]),
+                         float(terrain.origin_xy[1]), float(terrain.resolution_m), nx, ny,
+                         T.UGV_UPHILL_K, T.UGV_DOWNHILL_K, T.UGV_SAFE_DESCENT, T.UGV_MIN_FACTOR)
+
+
+def segment_time_reference(terrain, a, b, speed_mps: float, step_m: float | None = None, *,
+                           samples: int | None = None) -> np.ndarray:
+    """:func:`segment_time` in numpy (the reference its compiled loop follows)."""
+    a, b, d, length, samples = _legs(terrain, a, b, step_m, samples)
+    if terrain is None or terrain.is_flat:
+        return length / speed_mps
     s = (np.arange(samples) + 0.5) / samples
     pts = a[:, None] + s[None, :, None] * d[:, None]
     heading = np.arctan2(d[:, 1], d[:, 0])

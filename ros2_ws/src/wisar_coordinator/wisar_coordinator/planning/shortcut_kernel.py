@@ -108,3 +108,17 @@ def shortcut(xy, dt, until_s, speed, gx, gy, obst, has_obst, ox, oy, res, nx, ny
         m += 1
         i = jump
     return out_xy[:m], out_t[:m]
+
+
+@njit(cache=True)
+def segment_times(a, b, n, speed, gx, gy, obst, has_obst, ox, oy, res, nx, ny, k_up,
+                  k_down, safe, f_min):
+    """:func:`.gridpath.segment_time` of the legs ``a -> b`` (``(m, 2)`` each), every leg
+    sampled at the midpoints of ``n`` equal pieces: :func:`_time` leg by leg."""
+    m = a.shape[0]
+    out = np.empty(m)
+    buf = np.empty(n)
+    for i in range(m):
+        out[i] = _time(a[i, 0], a[i, 1], b[i, 0], b[i, 1], n, speed, gx, gy, obst, has_obst,
+                       ox, oy, res, nx, ny, k_up, k_down, safe, f_min, buf)
+    return out
