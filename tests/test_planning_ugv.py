@@ -222,6 +222,19 @@ def test_compiled_leg_times_are_the_numpy_leg_times():
     assert_array_equal(segment_time(flat, a, b, 3.0), np.hypot(*(b - a).T) / 3.0)
 
 
+def test_predecessor_chain_by_hand():
+    """The compiled chain walk: the cells from the source to the goal in path order, the
+    source alone when it is the goal, and nothing when a predecessor is missing."""
+    from wisar_coordinator.planning.astar_kernel import chain
+
+    pred = np.array([-9, 0, 1, 1, 3, -9, 4], np.int32)  # 0 <- 1 <- 2, 1 <- 3 <- 4 <- 6
+    assert chain(pred, 0, 6).tolist() == [0, 1, 3, 4, 6]
+    assert chain(pred.astype(np.int64), 1, 2).tolist() == [1, 2]
+    assert chain(pred, 3, 3).tolist() == [3]
+    assert chain(pred, 2, 6).size == 0  # 6's chain reaches 0 and breaks before 2
+    assert chain(pred, 0, 5).size == 0
+
+
 def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
     ter = _rough_terrain()
     assert ter.has_obstacles and not ter.is_flat
@@ -261,6 +274,24 @@ def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
             else:
                 assert t_g[-1] <= g.path(a, b, smooth=False, goal_directed=True)[1][-1]
     assert fewer >= 20  # it searched fewer cells than Dijkstra nearly every time
+
+
+def test_goal_directed_search_past_its_first_heap_is_as_fast_as_dijkstra():
+    """A* on a large rough grid to far goals, reaching thousands of cells (its heap, which
+    starts at 1024 entries, grows): the goal's time is Dijkstra's."""
+    ter = _rough_terrain(seed=13, n=160, res=25.0)
+    g = GridPlanner(ter, 3.0, ter.extent)
+    rng = np.random.default_rng(2)
+    free = np.flatnonzero(~g.blocked.reshape(-1))
+    grown = 0
+    for _ in range(6):
+        a, b = g.centre(rng.choice(free, 2, replace=False))
+        dist_d, _, _ = g.run(a)
+        goal = g.nearest_free_cell(b)
+        dist_a, _, _ = g.run_to(a, goal)
+        assert dist_a[goal] == pytest.approx(dist_d[goal], rel=1e-12)
+        grown += np.isfinite(dist_a).sum() > 2048
+    assert grown >= 3
 
 
 def test_shortcut_tested_in_batches_or_compiled_is_the_shortcut_of_all_candidates(

@@ -89,7 +89,9 @@ def warm():
     from wisar_msgs_py.terrain import Terrain
     from .planning.gridpath import GridPlanner
     flat = Terrain.flat(200.0, 20.0)
-    GridPlanner(flat, 1.0, flat.extent).path((-50.0, -50.0), (50.0, 50.0), goal_directed=True)
+    for directed in (True, False):  # A*'s predecessors are int64, Dijkstra's int32
+        GridPlanner(flat, 1.0, flat.extent).path((-50.0, -50.0), (50.0, 50.0),
+                                                 goal_directed=directed)
     from wisar_msgs_py.scenario import MotionModel
     from .motion import simulate_paths
     corner = np.zeros((10, 10), bool)

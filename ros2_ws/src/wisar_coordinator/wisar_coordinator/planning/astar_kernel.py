@@ -71,8 +71,12 @@ def astar(indptr, indices, weights, cx, cy, source, goal, inv_speed, limit):
     times = np.full(n, np.inf)
     preds = np.full(n, -9999, np.int64)
     done = np.zeros(n, np.bool_)
-    keys = np.empty(weights.size + 1)
-    nodes = np.empty(weights.size + 1, np.int64)
+    # the heap starts small and doubles when full (a search settles a small part of the
+    # grid; a heap of one entry per edge, the most it can hold, cost more to allocate than
+    # the search)
+    cap = min(weights.size + 1, 1024)
+    keys = np.empty(cap)
+    nodes = np.empty(cap, np.int64)
     gx, gy = cx[goal], cy[goal]
     times[source] = 0.0
     size = _push(keys, nodes, 0, np.hypot(cx[source] - gx, cy[source] - gy) * inv_speed,
@@ -93,5 +97,28 @@ def astar(indptr, indices, weights, cx, cy, source, goal, inv_speed, limit):
                 if fv <= limit:  # else no path through v reaches the goal within limit
                     times[v] = tv
                     preds[v] = u
+                    if size == keys.size:
+                        keys = np.concatenate((keys, np.empty(keys.size)))
+                        nodes = np.concatenate((nodes, np.empty(nodes.size, np.int64)))
                     size = _push(keys, nodes, size, fv, v)
     return times, preds
+
+
+@njit(cache=True)
+def chain(pred, src, goal):
+    """The cells of the predecessor chain from ``src`` to ``goal`` (both included, in path
+    order), or an empty array when the chain breaks (a predecessor < 0) before ``src``."""
+    n = 1
+    c = goal
+    while c != src:
+        c = pred[c]
+        if c < 0:
+            return np.empty(0, np.int64)
+        n += 1
+    out = np.empty(n, np.int64)
+    c = goal
+    for i in range(n - 1, -1, -1):
+        out[i] = c
+        if i:
+            c = pred[c]
+    return out

@@ -92,6 +92,7 @@ class GridPlanner:
         self._inv_fastest = (1.0 - 1e-9) / fastest if fastest > 0 else 0.0
         self._centres = None
         self._obstacles = None
+        self._free = None
         self._runs: dict = {}
 
     # ------------------------------------------------------------------ cells
@@ -125,10 +126,13 @@ class GridPlanner:
         iy = math.floor((y - self.origin[1]) / self.res)
         if 0 <= ix < nx and 0 <= iy < ny and not self.blocked[iy, ix]:
             return iy * nx + ix
-        free = np.flatnonzero(~self.blocked.reshape(-1))
+        if self._free is None:  # the free cells and their centres, found once
+            free = np.flatnonzero(~self.blocked.reshape(-1))
+            self._free = (free, self.centre(free))
+        free, centres = self._free
         if free.size == 0:
             raise ValueError('GridPlanner: every cell of the window is blocked')
-        d = np.hypot(*(self.centre(free) - np.asarray(xy, float)).T)
+        d = np.hypot(*(centres - np.asarray(xy, float)).T)
         return int(free[np.argmin(d)])
 
     # ------------------------------------------------------------------ searches
@@ -201,13 +205,10 @@ class GridPlanner:
             dist, pred, src = self.run(start_xy, limit_s)
         if not np.isfinite(dist[g]):
             raise ValueError('GridPlanner: goal unreachable from start')
-        chain = [g]
-        while chain[-1] != src:
-            p = pred[chain[-1]]
-            if p < 0:
-                raise ValueError('GridPlanner: broken predecessor chain')
-            chain.append(int(p))
-        chain = np.array(chain[::-1])
+        from .astar_kernel import chain as pred_chain
+        chain = pred_chain(pred, int(src), int(g))
+        if chain.size == 0:
+            raise ValueError('GridPlanner: broken predecessor chain')
         pts = self.centre(chain)
         start = np.asarray(start_xy, float)
         leg0, leg1 = (float(x) for x in self.leg_time(np.stack([start, pts[-1]]),
