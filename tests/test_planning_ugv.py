@@ -235,19 +235,26 @@ def test_predecessor_chain_by_hand():
     assert chain(pred, 0, 5).size == 0
 
 
+def _dijkstra_and_astar(g, seed, count):
+    """``count`` random pairs of free cells of the grid ``g``: the start and goal points,
+    Dijkstra's times from the start and its source cell, the goal cell, and A*'s
+    ``run_to`` result to it."""
+    rng = np.random.default_rng(seed)
+    free = np.flatnonzero(~g.blocked.reshape(-1))
+    for _ in range(count):
+        a, b = g.centre(rng.choice(free, 2, replace=False))
+        dist, _, src = g.run(a)
+        goal = g.nearest_free_cell(b)
+        yield a, b, dist, src, goal, g.run_to(a, goal)
+
+
 def test_goal_directed_search_is_as_fast_as_dijkstra_and_searches_less():
     ter = _rough_terrain()
     assert ter.has_obstacles and not ter.is_flat
     g = GridPlanner(ter, 3.0, ter.extent)
-    rng = np.random.default_rng(3)
-    free = np.flatnonzero(~g.blocked.reshape(-1))
     w = g.graph
     fewer = 0
-    for _ in range(25):
-        a, b = g.centre(rng.choice(free, 2, replace=False))
-        dist, _, src = g.run(a)
-        goal = g.nearest_free_cell(b)
-        t_a, pred_a, src_a = g.run_to(a, goal)
+    for a, b, dist, src, goal, (t_a, pred_a, src_a) in _dijkstra_and_astar(g, 3, 25):
         assert src_a == src
         if not np.isfinite(dist[goal]):  # walled off: A* finds nothing either
             assert not np.isfinite(t_a[goal])
@@ -281,14 +288,8 @@ def test_goal_directed_search_past_its_first_heap_is_as_fast_as_dijkstra():
     starts at 1024 entries, grows): the goal's time is Dijkstra's."""
     ter = _rough_terrain(seed=13, n=160, res=25.0)
     g = GridPlanner(ter, 3.0, ter.extent)
-    rng = np.random.default_rng(2)
-    free = np.flatnonzero(~g.blocked.reshape(-1))
     grown = 0
-    for _ in range(6):
-        a, b = g.centre(rng.choice(free, 2, replace=False))
-        dist_d, _, _ = g.run(a)
-        goal = g.nearest_free_cell(b)
-        dist_a, _, _ = g.run_to(a, goal)
+    for _, _, dist_d, _, goal, (dist_a, _, _) in _dijkstra_and_astar(g, 2, 6):
         assert dist_a[goal] == pytest.approx(dist_d[goal], rel=1e-12)
         grown += np.isfinite(dist_a).sum() > 2048
     assert grown >= 3
