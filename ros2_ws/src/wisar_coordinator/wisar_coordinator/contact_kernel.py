@@ -81,13 +81,14 @@ def contact_pairs(vxy, txy, rad, vbox_g, tbox, block, vis, use_vis, applies, ste
 
 
 @njit(cache=True)
-def first_sightings(tt, vxy, T, sxy, near, m0k, m1k, jv, wv, vis, radius, dt, out):
+def first_sightings(tt, vxy, T, sxy, gxy, reach, m0k, m1k, jv, wv, vis, radius, dt, out):
     """First time a UAV flying the polyline ``vxy`` ``(M, 2)`` (vertex times ``tt``) sees
     each sample, into ``out`` ``(N,)`` (left as it is where never): the loop of
     :meth:`.planning.plus.PlanScorer.uav_times`.
 
-    ``sxy`` ``(N, S, 2)`` the samples at the times ``T``, linear in between; ``near``
-    ``(N, S)`` the candidate sample times (the UAV within reach); ``m0k``, ``m1k`` ``(S,)``
+    ``sxy`` ``(N, S, 2)`` the samples at the times ``T``, linear in between; ``gxy``
+    ``(S, 2)`` the UAV at the times ``T``: a sample time is a candidate where the UAV is
+    within ``reach`` (m) of the sample then; ``m0k``, ``m1k`` ``(S,)``
     the UAV segments overlapping ``[T_(k-1), T_(k+1)]``; ``jv``, ``wv`` ``(M,)`` each vertex
     time's sample interval and weight; ``vis`` ``(N, S)`` whether a sample is visible from
     the air.  Each (sample, segment) pair is tested once, with the arithmetic of
@@ -97,12 +98,15 @@ def first_sightings(tt, vxy, T, sxy, near, m0k, m1k, jv, wv, vis, radius, dt, ou
     N = sxy.shape[0]
     S = T.shape[0]
     rr = radius * radius
+    reach2 = reach * reach
     for i in range(N):
         best = out[i]
         last = -1
         stop = False
         for k in range(S):
-            if not near[i, k]:
+            ex = sxy[i, k, 0] - gxy[k, 0]
+            ey = sxy[i, k, 1] - gxy[k, 1]
+            if not ex * ex + ey * ey <= reach2:
                 continue
             lo = m0k[k]
             if last > lo:

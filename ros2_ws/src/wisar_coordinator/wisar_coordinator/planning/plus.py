@@ -451,21 +451,22 @@ class PlanScorer:
         gx = traj.position_at(T)  # the UAV at the sample times
         dt = float(np.max(np.diff(T))) if T.size > 1 else 0.0
         reach = float(radius_m) + (float(speed_mps) + float(target_speed_max_mps)) * dt + 1.0
-        d2 = ((ev.xy[:, :, 0] - gx[None, :, 0]) ** 2 + (ev.xy[:, :, 1] - gx[None, :, 1]) ** 2)
-        near = d2 <= reach * reach
         # UAV segments overlapping [T_(k-1), T_(k+1)], for each sample time k.
         ks = np.arange(T.size)
         m0k = np.maximum(np.searchsorted(tt, T[np.maximum(ks - 1, 0)], side='right') - 1, 0)
         m1k = np.minimum(np.searchsorted(tt, T[np.minimum(ks + 1, T.size - 1)], side='left'),
                          tt.size - 1)
-        if compiled:
-            if T.size < 2 or not near.any():
+        if compiled:  # (the candidate times found in the loop, as ``near`` below)
+            if T.size < 2:
                 return out
             jv, wv = self._interval_of(tt)
             first_sightings(np.ascontiguousarray(tt), np.ascontiguousarray(vxy), T,
-                            np.ascontiguousarray(ev.xy), near, m0k, m1k, jv, wv,
-                            np.ascontiguousarray(ev.visible), float(radius_m), dt, out)
+                            np.ascontiguousarray(ev.xy), np.ascontiguousarray(gx), reach,
+                            m0k, m1k, jv, wv, np.ascontiguousarray(ev.visible),
+                            float(radius_m), dt, out)
             return out
+        d2 = ((ev.xy[:, :, 0] - gx[None, :, 0]) ** 2 + (ev.xy[:, :, 1] - gx[None, :, 1]) ** 2)
+        near = d2 <= reach * reach
         ci, ck = np.nonzero(near)
         if ci.size == 0:
             return out
