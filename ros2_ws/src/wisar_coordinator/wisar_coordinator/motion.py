@@ -21,9 +21,12 @@ point into obstacles pauses for ``STUCK_WAIT_S`` before it tries again (the paus
 the walk's state, so it does not depend on how the time is divided into steps).  Outside the terrain grid the
 world is flat and open.
 
-Everything is vectorised over targets (state arrays of shape ``(n,)`` and ``(n, 2)``; the
-targets still moving in a sub-step are an index array) and processed in chunks of targets to
-bound memory.  All randomness comes from the ``numpy.random.Generator`` passed in.
+The walk goes in passes over the targets (state arrays of shape ``(n,)`` and ``(n, 2)``),
+each moving every unfinished target by one piece, in chunks of targets to bound memory.  The
+passes run compiled (:mod:`.walk_kernel`) and hand the segments that ended back to the
+walker, which draws the next ones (:meth:`TargetWalker._new_segments`); the numpy passes
+(:meth:`TargetWalker._run_numpy`) are the reference they match bit for bit.  All randomness
+comes from the ``numpy.random.Generator`` passed in.
 """
 
 from __future__ import annotations
@@ -272,8 +275,8 @@ class TargetWalker:
             finish = True
 
     def _run_numpy(self, times, out):
-        """The walk as numpy passes over the targets (the reference the compiled loop
-        follows; subclasses that draw otherwise use it)."""
+        """The walk as numpy passes over the targets: the reference the compiled passes
+        follow (the tests compare the two; ``compiled = False`` selects it)."""
         K = times.size
         k = np.zeros(self.n, dtype=np.intp)  # next report of each target
         tcur = np.full(self.n, self.t_s)  # each target's own clock
