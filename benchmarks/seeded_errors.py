@@ -57,6 +57,9 @@ SWK = 'wisar_coordinator/planning/sweep_kernel.py'
 CTK = 'wisar_coordinator/contact_kernel.py'
 PLUS = 'wisar_coordinator/planning/plus.py'
 SCN = 'wisar_msgs_py/scenario.py'
+WLK = 'wisar_coordinator/walk_kernel.py'
+SCK = 'wisar_coordinator/planning/shortcut_kernel.py'
+ASK = 'wisar_coordinator/planning/astar_kernel.py'
 
 T_UAV = ['tests/test_planning_uav.py']
 T_UGV = ['tests/test_planning_ugv.py']
@@ -314,6 +317,19 @@ SEEDS = [
          'scenario or tool accepts', SCN,
          one("METHODS = ('proposed', 'am1', 'am2', 'proposed_plus')",
              "METHODS = ('proposed', 'am1', 'am2')"), T_PLUS_TOOLS),
+    Seed('walk-stuck-any-block', 'eq. 1 (terrain)', 'compiled walk: every blocked step counts '
+         'as a heading into an obstacle, however far it went', WLK,
+         one('if blocked and d <= 2.0 * edge_eps:', 'if blocked:'), T_MOT),
+    Seed('walk-trees-off-grid', 'eq. 1 (terrain)', 'compiled walk: the border cell\'s trees '
+         'slow walkers off the grid', WLK,
+         one('if has_trees and trees[cell] and inside:', 'if has_trees and trees[cell]:'),
+         T_MOT),
+    Seed('leg-slope-off-grid', 'eq. 17', "compiled leg times: the border cell's slope off the "
+         'grid', SCK, one('slope = (gx[c] * ch + gy[c] * sh) if inside else 0.0',
+                          'slope = (gx[c] * ch + gy[c] * sh)'), T_UGV),
+    Seed('chain-one-short', 'grid paths', 'the predecessor chain stops one cell before the '
+         'source', ASK, one('    while c != src:\n        c = pred[c]',
+                            '    while pred[c] != src:\n        c = pred[c]'), T_UGV),
 ]
 
 
