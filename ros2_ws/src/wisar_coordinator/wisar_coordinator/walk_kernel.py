@@ -18,18 +18,15 @@ from __future__ import annotations
 
 import numpy as np
 from .jit import njit
+from .planning.shortcut_kernel import _cell
 
 
 @njit(cache=True)
 def _blocked_at(x, y, ox, oy, res, nx, ny, obstacles):
-    """True where the point lies in an obstacle cell (:meth:`Terrain.traversable`'s cell
-    look-up, negated)."""
-    fx = np.floor((x - ox) / res)
-    fy = np.floor((y - oy) / res)
-    inside = fx >= 0 and fx < nx and fy >= 0 and fy < ny
-    if not inside:
-        return False
-    return obstacles[int(fy) * nx + int(fx)]
+    """True where the point lies in an obstacle cell (:meth:`Terrain.traversable`,
+    negated)."""
+    c, inside = _cell(x, y, ox, oy, res, nx, ny)
+    return inside and obstacles[c]
 
 
 @njit(cache=True)

@@ -91,7 +91,6 @@ class GridPlanner:
         # straight-line bound exceed an edge's cost
         self._inv_fastest = (1.0 - 1e-9) / fastest if fastest > 0 else 0.0
         self._centres = None
-        self._obstacles = None
         self._free = None
         self._runs: dict = {}
 
@@ -235,10 +234,8 @@ class GridPlanner:
         from .shortcut_kernel import shortcut
         ter = self.terrain
         ny, nx = ter.shape
-        if self._obstacles is None:  # a writable copy: numba compiles read-only arrays apart
-            self._obstacles = np.array(ter.obstacles.reshape(-1))
         return shortcut(np.ascontiguousarray(xy, float), np.ascontiguousarray(dt, float),
-                        float(until_s), self.speed, ter._gx, ter._gy, self._obstacles,
+                        float(until_s), self.speed, ter._gx, ter._gy, ter._obstacles_flat,
                         ter.has_obstacles, ter.origin_xy[0], ter.origin_xy[1],
                         float(ter.resolution_m), nx, ny, T.UGV_UPHILL_K, T.UGV_DOWNHILL_K,
                         T.UGV_SAFE_DESCENT, T.UGV_MIN_FACTOR)
