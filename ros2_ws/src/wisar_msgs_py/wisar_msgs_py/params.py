@@ -97,6 +97,11 @@ PARAMETERS = (
     ParamSpec('bag_dir', str, '',
               'Directory of the rosbag2 bag to write (it must not exist yet).',
               roles=('recorder',)),
+    ParamSpec('map_feed_fd', int, -1,
+              'File descriptor of a pipe to the live map, inherited from the supervisor '
+              '(run_team.sh --record --web): the recorder hands on there the messages the map '
+              'draws, so that the map needs no subscriptions of its own (-1: no map).',
+              roles=('recorder',), minimum=-1, maximum=2 ** 31 - 1),
 )
 
 
@@ -125,6 +130,7 @@ class NodeSettings:
     recorder: str = ''
     map: str = ''
     bag_dir: str = ''
+    map_feed_fd: int = -1
 
     def __post_init__(self):
         if self.role not in ROLES:

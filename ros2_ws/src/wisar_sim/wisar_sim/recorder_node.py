@@ -32,6 +32,10 @@ subscription whose message has not come a while after it matched is made again
 arrived every :data:`POLL_PERIOD_S` (one executor turn per poll instead of one per message).
 On SIGINT or SIGTERM it takes what is left, finishes the MCAP file and writes the metadata,
 so an interrupted run leaves a readable bag.
+
+With a live map beside it (``run_team.sh --record --web``, parameter ``map_feed_fd``), it
+hands on the messages of the map's topics to the map server at each poll, over a pipe
+(:mod:`wisar_sim.web.feed`), so that the team delivers them to one reader instead of two.
 """
 
 from __future__ import annotations
@@ -52,6 +56,8 @@ from wisar_msgs_py.node_common import (LatchedWait, PolledGroup, TeamNode, run_n
 from wisar_msgs_py.ros2cli import load_message_class
 from wisar_msgs_py.scenario import scenario_text
 from wisar_sim.bag import BagWriter, qos_dict
+from wisar_sim.web.feed import FeedWriter
+from wisar_sim.web.state import map_topics
 
 #: Wall seconds between two takes of everything that has arrived.
 POLL_PERIOD_S = 0.1
@@ -132,6 +138,11 @@ class RecorderNode(TeamNode):
         self._gap_since = None  # monotonic time the gap was first seen
         self.stats = {'polls': 0, 'poll_s': 0.0, 'take_s': 0.0, 'write_s': 0.0}
         self.possible_drops: dict[str, int] = {}  # topic -> polls that filled its queue
+        self.feed = None  # the live map's feed (run_team.sh --record --web)
+        if s.map_feed_fd >= 0:
+            drawn = set(map_topics([v.name for v in sc.team.vehicles], poses=False))
+            self.feed = FeedWriter(s.map_feed_fd, {sp.name: sp.type for sp in self.specs
+                                                   if sp.name in drawn})
         self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
         self.get_logger().info(f'recorder: {len(self.subs)} topics into {self.bag.directory}')
 
@@ -195,8 +206,12 @@ class RecorderNode(TeamNode):
         clock = self._clock_index
         pending = self._pending
         now = time.time_ns()
+        feed = self.feed if self.feed is not None and not self.feed.closed else None
         for i, (spec, sub) in enumerate(self.subs):
             taken = take_messages(sub)
+            if feed is not None and taken and feed.wants(spec.name):
+                for data, _ in taken:
+                    feed.add(spec.name, data)
             if len(taken) >= sub.qos_profile.depth:
                 self.possible_drops[spec.name] = self.possible_drops.get(spec.name, 0) + 1
                 self.warn_throttled(
@@ -276,9 +291,19 @@ class RecorderNode(TeamNode):
             t = self._sim_ns(sent)  # a /clock's own time (the latest published at its own)
             write(self._topics[i] or self._topic(i), t, data, sequence=seq)
 
+    def _feed_poll(self) -> None:
+        """Hand this poll's messages on to the live map (see :mod:`wisar_sim.web.feed`)."""
+        feed = self.feed
+        if feed is None or feed.closed:
+            return
+        feed.end_poll()
+        if feed.closed:
+            self.get_logger().warning(f'live map feed: {feed.why_closed}; recording goes on')
+
     def poll(self):
         t0 = time.thread_time()
         self.take_all()
+        self._feed_poll()
         t1 = time.thread_time()
         self.flush(self.watermark(time.time_ns()))
         t2 = time.thread_time()
@@ -292,6 +317,9 @@ class RecorderNode(TeamNode):
         if not self.bag.closed:
             try:
                 self.take_all()
+                self._feed_poll()
+                if self.feed is not None:
+                    self.feed.finish()  # the map reads the end of the stream
                 self.flush()
                 for i in range(len(self.subs)):  # every team topic is listed, even if silent
                     self._topic(i)

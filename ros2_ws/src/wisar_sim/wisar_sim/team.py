@@ -154,14 +154,14 @@ def _set_parent_death_signal():
 class Child:
     """One node process, leader of its own session and process group."""
 
-    def __init__(self, name: str, argv: list, log_path: Path, env: dict):
+    def __init__(self, name: str, argv: list, log_path: Path, env: dict, pass_fds=()):
         self.name = name
         self.argv = argv
         self.log_path = log_path
         with open(log_path, 'wb') as log:
             self.popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log,
                                           stderr=subprocess.STDOUT, env=env,
-                                          start_new_session=True,
+                                          start_new_session=True, pass_fds=tuple(pass_fds),
                                           preexec_fn=_set_parent_death_signal)
         self.pid = self.popen.pid
         self.returncode: int | None = None
@@ -335,6 +335,7 @@ class Supervisor:
         self.ctx = ctx
         self.run_dir = run_dir
         self.children: list[Child] = []
+        self._feed: tuple | None = None  # the recorder's pipe to the map (read, write)
         self.stop_signal: int | None = None
         self.events: list[dict] = []
         self.end_event: dict | None = None
@@ -378,7 +379,9 @@ class Supervisor:
         if self.args.record is not None:
             common['recorder'] = 'recorder'
         out = {}
-        watched = dict(map=T.MAP_NODE) if self.args.web is not None else {}
+        # a map fed by the recorder is no node: the recorder's readiness is the map's
+        watched = (dict(map=T.MAP_NODE) if self.args.web is not None and self._feed is None
+                   else {})
         specs = [('world', '', dict(realtime_factor=rtf,
                                     startup_timeout_s=float(self.args.startup_timeout_s),
                                     **watched)),
@@ -388,7 +391,9 @@ class Supervisor:
                                              {'step_timeout_s': self.args.step_timeout_s})))]
         specs += [(v.kind, v.name, {}) for v in self.ctx.vehicles]
         if self.args.record is not None:
-            specs.append(('recorder', '', dict(bag_dir=str(self.args.record.resolve()))))
+            specs.append(('recorder', '', dict(
+                bag_dir=str(self.args.record.resolve()),
+                map_feed_fd=-1 if self._feed is None else self._feed[1])))
         for role, vehicle, extra in specs:
             st = NodeSettings(role=role, vehicle=vehicle, **common, **extra)
             name = vehicle or role
@@ -396,6 +401,20 @@ class Supervisor:
         return out
 
     def start(self):
+        # --record and --web: the recorder feeds the map over a pipe (wisar_sim.web.feed),
+        # so that the team delivers the map's messages to one reader instead of two
+        self._feed = None
+        if self.args.record is not None and self.args.web is not None:
+            from wisar_sim.web.feed import make_pipe
+            self._feed = make_pipe()
+        try:
+            self._start()
+        finally:
+            if self._feed is not None:  # the children have their ends; ours would keep
+                for fd in self._feed:  # the map from seeing the recorder's end of stream
+                    os.close(fd)
+
+    def _start(self):
         params = self.write_params()
         env = dict(os.environ)
         env.setdefault('PYTHONUNBUFFERED', '1')
@@ -420,7 +439,9 @@ class Supervisor:
             argv = _executable(st.role, name) + ['--ros-args', '--params-file', str(path)]
             if st.role in ('uav', 'ugv'):
                 argv += ['-r', f'__ns:={st.namespace}']
-            self.children.append(Child(name, argv, self.run_dir / f'{name}.log', env))
+            fds = (st.map_feed_fd,) if st.role == 'recorder' and st.map_feed_fd >= 0 else ()
+            self.children.append(Child(name, argv, self.run_dir / f'{name}.log', env,
+                                       pass_fds=fds))
             self.node_pid[name] = self.children[-1].pid
         if self.args.web is not None:
             argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
@@ -428,7 +449,12 @@ class Supervisor:
             terrain = self.run_dir / 'context' / 'terrain.npz'
             if terrain.is_file():  # drawn at once (the world's latched grids come later)
                 argv += ['--terrain', str(terrain)]
-            self.children.append(Child('web', argv, self.run_dir / 'web.log', env))
+            fds = ()
+            if self._feed is not None:
+                argv += ['--feed', str(self._feed[0])]
+                fds = (self._feed[0],)
+            self.children.append(Child('web', argv, self.run_dir / 'web.log', env,
+                                       pass_fds=fds))
         # every node by its name (vehicles of a container: the container's pid), and the
         # processes by theirs
         self.node_pid.update({c.name: c.pid for c in self.children})
@@ -483,9 +509,10 @@ class Supervisor:
             self.stopped_with = stop_children(
                 [c for c in self.children if c.name not in EXTRA_CHILDREN], self.log,
                 took=self.stop_s)
-            self.stopped_with.update(stop_children(
-                [c for c in self.children if c.name in EXTRA_CHILDREN], self.log,
-                took=self.stop_s))
+            for extra in EXTRA_CHILDREN:  # the recorder before the map it may feed
+                self.stopped_with.update(stop_children(
+                    [c for c in self.children if c.name == extra], self.log,
+                    took=self.stop_s))
             # the mapped terrain and curves (~60 MB) are of no use once the nodes are gone
             shutil.rmtree(self.run_dir / 'context', ignore_errors=True)
             for s, h in old.items():

@@ -6,7 +6,9 @@
     wisar_watch --bag BAG [--port PORT] [--host HOST]                # open a recording
 
 Live, it is one more node of the team (:mod:`wisar_sim.web.bridge`) and the map follows the
-search as it goes; ``run_team.sh --web PORT`` starts it with the team.  With ``--bag`` it
+search as it goes; ``run_team.sh --web PORT`` starts it with the team.  Beside the recorder
+(``run_team.sh --record BAG --web PORT``) it is fed by the recorder instead
+(``--feed FD``, a pipe the supervisor made: :mod:`wisar_sim.web.feed`) and has no node.  With ``--bag`` it
 reads a recording (``run_team.sh --record``) through the same
 :class:`~wisar_sim.web.state.MapState` and the page gets a timeline to scrub.
 
@@ -57,12 +59,23 @@ def parse_args(argv):
     p.add_argument('--terrain', type=Path, default=None, metavar='FILE',
                    help="the team's terrain file (a run's context/terrain.npz), drawn at once "
                         "instead of waiting for the world's latched grids")
+    p.add_argument('--feed', type=int, default=None, metavar='FD',
+                   help="read the team's messages from the recorder's feed on this inherited "
+                        'pipe (run_team.sh --record --web) instead of joining as a node')
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     a = p.parse_args(own)  # ROS arguments (--ros-args ...) go to rclpy
     if not 1 <= a.port <= 65535:
         raise UsageError(f'--port: must be between 1 and 65535, got {a.port}')
     if a.terrain is not None and a.bag is not None:
         raise UsageError('--terrain: only for a live map (a recording has its own)')
+    if a.feed is not None:
+        if a.bag is not None:
+            raise UsageError('--feed: only for a live map (a recording is read from its bag)')
+        import os
+        try:
+            os.fstat(a.feed)
+        except (OSError, OverflowError):
+            raise UsageError(f'--feed: {a.feed} is not an open file descriptor') from None
     return a
 
 
@@ -250,12 +263,7 @@ def _serve_bag(args) -> int:
 
 
 def _serve_live(args, argv) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    from wisar_msgs_py.node_common import (install_interrupt_handler, spin_robustly,
-                                           yield_to_team)
-    from wisar_sim.web.bridge import BridgeNode
+    from wisar_msgs_py.node_common import yield_to_team
     from wisar_sim.web.state import MapState
 
     vehicles, title, n_true = (), 'live', None
@@ -286,11 +294,32 @@ def _serve_live(args, argv) -> int:
     except UsageError as exc:
         print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
+    follow = _follow_feed if args.feed is not None else _follow_team
+    try:
+        follow(args, argv, state, terrain, server)
+    finally:
+        if state.dropped:
+            print(f'{PROG}: dropped {state.dropped} malformed messages ('
+                  + '; '.join(f'{t}: {why}' for t, why in state.drop_reasons.items())
+                  + ')', flush=True)
+        server.stop_thread(loop, thread, 'the team has stopped')
+    return 0
+
+
+def _follow_team(args, argv, state, terrain, server) -> None:
+    """The map as one more node of the team (:class:`~wisar_sim.web.bridge.BridgeNode`),
+    until SIGINT."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from wisar_msgs_py.node_common import install_interrupt_handler, spin_robustly
+    from wisar_sim.web.bridge import BridgeNode
+
     install_interrupt_handler()
     rclpy.init(args=argv)
     node = None
     try:
-        node = BridgeNode(state, vehicles=vehicles)
+        node = BridgeNode(state, vehicles=list(state.vehicles))
         if terrain is not None:
             # drawn once the node exists (1-3 s of CPU): a run that waits for the map to be
             # connected (run_team.sh --web) does not wait for its picture too
@@ -304,15 +333,56 @@ def _serve_live(args, argv) -> int:
     finally:
         if node is not None:
             node.poll()  # what came in since the last poll
-            if state.dropped:
-                print(f'{PROG}: dropped {state.dropped} malformed messages ('
-                      + '; '.join(f'{t}: {why}' for t, why in state.drop_reasons.items())
-                      + ')', flush=True)
-        server.stop_thread(loop, thread, 'the team has stopped')
-        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+
+
+def _follow_feed(args, argv, state, terrain, server) -> None:
+    """The map fed by the recorder over the pipe ``args.feed`` (:mod:`wisar_sim.web.feed`;
+    ``run_team.sh --record --web``), until SIGINT or SIGTERM; no ROS node of its own."""
+    import os
+    import signal
+
+    from wisar_sim.web.feed import FeedError, FeedReader, decode_cdr
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, on_term)
+    if terrain is not None:
+        state.draw_terrain_in_background(terrain)
+    print(f'{PROG}: map at {server.url}, fed by the recorder (Ctrl-C to stop)', flush=True)
+    stream = os.fdopen(args.feed, 'rb', buffering=1 << 20)
+
+    def ingest(records) -> None:
+        for topic, type_name, cdr in records:
+            if topic is None:  # the end of one of the recorder's polls
+                state.sample_poses()
+                continue
+            try:
+                msg = decode_cdr(cdr, type_name)
+            except Exception as exc:  # noqa: BLE001 - a message rclpy cannot decode
+                state.drop(topic, exc)
+                continue
+            state.ingest(topic, msg)
+    reader = FeedReader(stream)
+    try:
+        ingest(reader.records())
+        print(f'{PROG}: the recorder\'s feed has ended', flush=True)
+        while True:
+            signal.pause()
+    except FeedError as exc:
+        print(f'{PROG}: {exc}; the map stops following the run', file=sys.stderr, flush=True)
+        while True:
+            signal.pause()
+    except KeyboardInterrupt:
+        # what the recorder wrote before it stopped, if it has: read up to the end
+        os.set_blocking(args.feed, False)
+        try:
+            ingest(reader.records())
+        except (FeedError, BlockingIOError, TypeError, KeyboardInterrupt):
+            pass
+    finally:
+        stream.close()
 
 
 def main(argv=None) -> int:

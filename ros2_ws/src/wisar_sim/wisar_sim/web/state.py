@@ -121,8 +121,12 @@ class MapState:
         try:
             self._ingest(topic, msg)
         except (C.MessageError, AttributeError, KeyError, TypeError, ValueError) as exc:
-            self.dropped += 1
-            self.drop_reasons.setdefault(topic, f'{type(exc).__name__}: {exc}')
+            self.drop(topic, exc)
+
+    def drop(self, topic: str, exc: Exception) -> None:
+        """Count a malformed message of ``topic`` (the first reason per topic is kept)."""
+        self.dropped += 1
+        self.drop_reasons.setdefault(topic, f'{type(exc).__name__}: {exc}')
 
     def _ingest(self, topic, msg):
         if topic == T.CLOCK:
