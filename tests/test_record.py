@@ -453,16 +453,49 @@ def test_recording_opens_on_the_map_with_a_timeline(run, module_procs, browser):
         assert server.wait_exit(10) == 0, server.describe()
 
 
+def map_records(url) -> list[dict]:
+    """What a map server has drawn so far (its ``/api/records``; [] while it is not up)."""
+    import urllib.request
+    try:
+        with urllib.request.urlopen(url + 'api/records', timeout=5) as r:
+            return json.loads(r.read())['records']
+    except OSError:
+        return []
+
+
 def test_interrupted_run_leaves_a_readable_bag(procs, tmp_path):
+    """Also: ``watch.sh --port`` joins the running team as a node of its own (the path
+    that the recorder's feed replaces in ``--record --web``) and draws every vehicle, its
+    latched plan and the curves."""
     bag, logs = tmp_path / 'bag', tmp_path / 'logs'
     watch = EventWatch()
+    port = free_port()
     try:
         team = procs.spawn([RUN_TEAM, '--seed', '1', '--realtime-factor', '20', '--record',
                             str(bag), '--log-dir', str(logs)], name='run_team')
+        rosproc.wait_for(lambda: watch.clocks >= 1, START_S, 'the first step of the search')
+        server = procs.spawn([WATCH, '--port', str(port)], name='watch')
+        url = f'http://127.0.0.1:{port}/'
+        drawn = {}
+
+        def every_vehicle_drawn():
+            recs = map_records(url)
+            for kind in ('pose', 'path'):
+                drawn[kind] = {r['v'] for r in recs if r['k'] == kind}
+            drawn['clock'] = any(r['k'] == 'clock' for r in recs)
+            drawn['curves'] = any(r['k'] == 'curves' for r in recs)
+            return (len(drawn['pose']) == len(drawn['path']) == 13 and drawn['clock']
+                    and drawn['curves'])
+        rosproc.wait_for(every_vehicle_drawn, 60,
+                         'the joining map to draw 13 vehicles, their plans and the curves')
+        team_names = {f'uav_{i}' for i in range(1, 4)} | {f'ugv_{i}' for i in range(1, 11)}
+        assert drawn['pose'] == drawn['path'] == team_names
         # some 50 steps of a paced search (20x real time), then Ctrl-C
-        rosproc.wait_for(lambda: watch.clocks >= 50, START_S + 60, '50 steps of the search')
+        rosproc.wait_for(lambda: watch.clocks >= 50, 60, '50 steps of the search')
         team.signal_group(signal.SIGINT)
         assert team.wait_exit(30) == 130, team.describe()
+        server.signal_group(signal.SIGINT)
+        assert server.wait_exit(10) == 0, server.describe()
     finally:
         watch.close()
     facts, types, msgs, _ = read_bag(bag)

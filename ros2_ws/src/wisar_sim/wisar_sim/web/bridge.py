@@ -136,9 +136,11 @@ class BridgeNode(Node):
         self._subscribe(map_topics([name], poses=self._poses)[len(map_topics(())):])
 
     def discover(self) -> None:
+        # against the topics subscribed to, not the state's vehicles: the reports name a
+        # vehicle to the state before its own topics are found
         for name, _ in self.get_topic_names_and_types():
             m = _POSE_TOPIC.match(name)
-            if m and m.group(1) not in self.state.vehicles:
+            if m and T.vehicle_topic(m.group(1), T.PATH) not in self._topics:
                 self.add_vehicle(m.group(1))
 
     def poll(self) -> int:
