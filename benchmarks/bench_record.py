@@ -43,8 +43,31 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def browser_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system), read from /proc, of the live descendants of ``pid``
+    that are Chromium's processes or Playwright's driver (``node``): not the team's."""
+    tick = os.sysconf('SC_CLK_TCK')
+    stats = {}
+    for d in Path('/proc').iterdir():
+        if d.name.isdigit():
+            try:
+                comm, f = (d / 'stat').read_text().split(' (', 1)[1].rsplit(')', 1)
+            except (OSError, IndexError, ValueError):
+                continue
+            f = f.split()
+            stats[int(d.name)] = (int(f[1]), (int(f[11]) + int(f[12])) / tick, comm)
+    keep, grew = {pid}, True
+    while grew:
+        more = {p for p, (ppid, *_) in stats.items() if ppid in keep} - keep
+        grew = bool(more)
+        keep |= more
+    return sum(cpu for p, (_, cpu, comm) in stats.items()
+               if p in keep and (comm.startswith('chrom') or comm == 'node'))
+
+
 def watch_page(url: str, stop: threading.Event, seen: dict):
-    """Follow the page live until ``stop`` (in a thread)."""
+    """Follow the page live until ``stop`` (in a thread); ``seen``: the page's last sim
+    time and the browser's CPU seconds."""
     from playwright.sync_api import sync_playwright
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
@@ -61,6 +84,8 @@ def watch_page(url: str, stop: threading.Event, seen: dict):
                 seen['sim_time'] = pg.inner_text('#sim-time', timeout=1000)
             except Exception:  # noqa: BLE001 - the server went away at the end
                 pass
+        # the browser's processes descend from Playwright's driver, a child of this one
+        seen['browser_cpu_s'] = browser_cpu_s(os.getpid())
         b.close()
 
 
@@ -92,6 +117,7 @@ def run_once(args, extras: bool, browser: bool):
     s = json.loads((run_dir / 'summary.json').read_text())
     s['_dir'] = str(run_dir)
     s['_page'] = seen.get('sim_time')
+    s['_browser_cpu_s'] = seen.get('browser_cpu_s')
     if extras:
         bag = run_dir / 'bag'
         s['_bag_mb'] = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
@@ -106,7 +132,9 @@ def line(label, s):
     if '_bag_mb' in s:
         extra = (f'; recorder {s["cpu_s"].get("recorder", 0):.1f} CPU s, map server '
                  f'{s["cpu_s"].get("web", 0):.1f} CPU s; bag {s["_bag_msgs"]} messages, '
-                 f'{s["_bag_mb"]:.1f} MB' + (f'; page at {s["_page"]}' if s['_page'] else ''))
+                 f'{s["_bag_mb"]:.1f} MB' + (f'; page at {s["_page"]}' if s['_page'] else '')
+                 + (f', browser {s["_browser_cpu_s"]:.1f} CPU s'
+                    if s['_browser_cpu_s'] is not None else ''))
     print(f'  {label:<14} run {s["wall_s"]:6.1f} s ({s["realtime_factor"]:5.1f}x), loop '
           f'{s["loop_wall_s"]:6.1f} s ({s["loop_realtime_factor"]:5.1f}x){extra}', flush=True)
 
