@@ -278,3 +278,36 @@ def test_the_maps_own_node_feeds_it_from_the_team_topics(ros_context, ros_execut
     assert len(next(rec for rec in recs if rec['k'] == 'path')['pts']) == 10
     ros_executor.remove_node(node)
     node.destroy_node()
+
+
+@pytest.mark.ros
+def test_a_joining_map_subscribes_to_a_vehicle_the_reports_named_first(ros_context,
+                                                                        ros_executor,
+                                                                        ros_node):
+    """``watch.sh --port``: a vehicle that the map state already knows (from the reports)
+    but whose topics the node has not subscribed to is still found in the graph, and its
+    latched plan drawn."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    from wisar_msgs_py.types import Trajectory
+    from wisar_sim.web.bridge import BridgeNode
+    from wisar_sim.web.state import MapState
+
+    import rosproc
+    pub = ros_node('fake_team', start_parameter_services=False)
+    pose = pub.create_publisher(PoseStamped, '/uav_1/pose', T.QOS_POSE.profile())
+    path = pub.create_publisher(Path, '/uav_1/path', T.QOS_PATH.profile())
+    t = np.arange(8000.0, 8005.0)
+    path.publish(C.trajectory_to_path(Trajectory(t, np.stack([t, t], axis=1)), stamp_s=8000.0))
+    state = MapState([], poses_from_reports=True)
+    state.add_vehicle('uav_1')  # as a report naming it does
+    node = BridgeNode(state, context=ros_context)
+    ros_executor.add_node(node)
+
+    def drawn():
+        node.poll()
+        return any(rec['k'] == 'path' for rec in state.since(0))
+    rosproc.spin_until(ros_executor, drawn, 20, "uav_1's latched plan")
+    assert pose.get_subscription_count() == 0  # the poses come from the reports
+    ros_executor.remove_node(node)
+    node.destroy_node()
