@@ -32,10 +32,21 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 
-import pytest
+# The compiled kernels (numba) call the C library's exp, log and atan2; on a host with
+# AVX-512, numpy's own vectorised versions of them round differently in the last bit (its
+# AVX2 and baseline versions agree with the C library).  The tests that hold a compiled
+# kernel to its numpy reference bit for bit compare the arithmetic, not the choice of
+# libm, so the suite runs numpy without its AVX-512 paths (scripts/test.sh sets it before
+# Python starts; this covers a bare ``pytest``).  The child processes inherit it.
+NUMPY_PINNED = 'X86_V4 AVX512_ICL AVX512_SPR'
+if 'numpy' not in sys.modules:
+    os.environ.setdefault('NPY_DISABLE_CPU_FEATURES', NUMPY_PINNED)
 
-import rosproc
+import pytest  # noqa: E402
+
+import rosproc  # noqa: E402
 
 _RESERVATION = {}
 
