@@ -290,6 +290,17 @@ def load_message_class(type_name: str):
     return cls
 
 
+def installed_decoder(type_name: str):
+    """CDR bytes -> an instance of the installed message class of ``type_name`` (the object
+    rclpy hands a subscriber), or None when the type is not installed."""
+    try:
+        from rclpy.serialization import deserialize_message
+        cls = load_message_class(type_name)
+    except (ImportError, RuntimeError):
+        return None
+    return lambda data: deserialize_message(data, cls)
+
+
 # --------------------------------------------------------------------------------------------
 # QoS choice for echo (pure; takes the publishers' QoS profiles)
 # --------------------------------------------------------------------------------------------

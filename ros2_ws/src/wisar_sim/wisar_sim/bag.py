@@ -287,6 +287,7 @@ class Bag:
         ``mcap_ros2`` decodes from the schema in the file (the same fields)."""
         from mcap.reader import make_reader
         from mcap_ros2.decoder import DecoderFactory
+        from wisar_msgs_py.ros2cli import installed_decoder
         want = None if topics is None else list(topics)
         schema_decoder = DecoderFactory()
         decoders: dict[int, object] = {}
@@ -297,7 +298,7 @@ class Bag:
                                                                      log_time_order=True):
                     dec = decoders.get(channel.id)
                     if dec is None:
-                        dec = None if from_schema else _installed_decoder(schema.name)
+                        dec = None if from_schema else installed_decoder(schema.name)
                         if dec is None:
                             dec = schema_decoder.decoder_for(channel.message_encoding, schema)
                         if dec is None:
@@ -305,15 +306,3 @@ class Bag:
                                            f'({channel.message_encoding})')
                         decoders[channel.id] = dec
                     yield channel.topic, message.log_time, dec(message.data)
-
-
-def _installed_decoder(type_name: str):
-    """CDR -> an instance of the installed message class of ``type_name`` (None when the
-    type is not installed)."""
-    try:
-        from rclpy.serialization import deserialize_message
-        from wisar_msgs_py.ros2cli import load_message_class
-        cls = load_message_class(type_name)
-    except (ImportError, RuntimeError):
-        return None
-    return lambda data: deserialize_message(data, cls)

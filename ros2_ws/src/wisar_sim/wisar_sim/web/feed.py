@@ -47,18 +47,21 @@ _H = struct.Struct('<H')
 _I = struct.Struct('<I')
 
 
-_CLASSES: dict = {}
+_DECODERS: dict = {}
 
 
 def decode_cdr(cdr: bytes, type_name: str):
     """The message of type ``type_name`` (``pkg/msg/Type``) in the CDR bytes ``cdr``: the
-    object rclpy hands a subscriber (rclpy's own deserialisation; imported here only)."""
-    cls = _CLASSES.get(type_name)
-    if cls is None:
-        from wisar_msgs_py.ros2cli import load_message_class
-        cls = _CLASSES[type_name] = load_message_class(type_name)
-    from rclpy.serialization import deserialize_message
-    return deserialize_message(cdr, cls)
+    object rclpy hands a subscriber (:func:`wisar_msgs_py.ros2cli.installed_decoder`, one per
+    type); ValueError for a type that is not installed."""
+    dec = _DECODERS.get(type_name)
+    if dec is None:
+        from wisar_msgs_py.ros2cli import installed_decoder
+        dec = installed_decoder(type_name)
+        if dec is None:
+            raise ValueError(f'{type_name}: no such message type installed')
+        _DECODERS[type_name] = dec
+    return dec(cdr)
 
 
 class FeedError(ValueError):

@@ -366,13 +366,13 @@ def _follow_feed(args, argv, state, terrain, server) -> None:
             state.ingest(topic, msg)
     reader = FeedReader(stream)
     try:
-        ingest(reader.records())
-        print(f'{PROG}: the recorder\'s feed has ended', flush=True)
-        while True:
-            signal.pause()
-    except FeedError as exc:
-        print(f'{PROG}: {exc}; the map stops following the run', file=sys.stderr, flush=True)
-        while True:
+        try:
+            ingest(reader.records())
+            print(f'{PROG}: the recorder\'s feed has ended', flush=True)
+        except FeedError as exc:
+            print(f'{PROG}: {exc}; the map stops following the run', file=sys.stderr,
+                  flush=True)
+        while True:  # the page keeps what it has until the map is stopped
             signal.pause()
     except KeyboardInterrupt:
         # what the recorder wrote before it stopped, if it has: read up to the end
