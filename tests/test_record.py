@@ -305,6 +305,24 @@ def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
         server.stop_thread(loop, thread, 'test over', timeout_s=10.0)
 
 
+def test_the_team_starts_once_the_recorder_has_subscribed(run):
+    s = run['summary']
+    started, said = s['started_s'], s['recorder_subscribed_s']
+    assert said is not None and started['recorder'] < said
+    team = {n: t for n, t in started.items() if n not in ('recorder', 'web')}
+    assert len(team) == 15  # world, coordinator, 13 vehicles (the map is started first too)
+    assert min(team.values()) >= said, (said, team)
+    # each process got the run's profiles for the latched writers
+    from wisar_msgs_py.fastdds import latched_topics
+    from wisar_msgs_py import topics as T
+    import xml.etree.ElementTree as ET
+    doc = ET.parse(run['logs'] / 'fastdds_profiles.xml')
+    names = [p.get('profile_name') for p in doc.getroot().iter(
+        '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}publisher')]
+    vehicles = [f'uav_{i}' for i in range(1, 4)] + [f'ugv_{i}' for i in range(1, 11)]
+    assert names == latched_topics(T.team_topics(vehicles))
+
+
 # ------------------------------------------------------------------------------- the bag
 def test_bag_lists_every_team_topic_with_its_type(run, bag_contents):
     from wisar_msgs_py import topics as T

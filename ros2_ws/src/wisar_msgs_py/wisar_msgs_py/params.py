@@ -102,6 +102,12 @@ PARAMETERS = (
               '(run_team.sh --record --web): the recorder hands on there the messages the map '
               'draws, so that the map needs no subscriptions of its own (-1: no map).',
               roles=('recorder',), minimum=-1, maximum=2 ** 31 - 1),
+    ParamSpec('started_fd', int, -1,
+              'File descriptor of a pipe to the supervisor (run_team.sh --record): the '
+              'recorder writes one byte into it and closes it once its subscriptions exist, '
+              'and the supervisor starts the team after that, so that the recorder is not '
+              'the last to be ready (-1: nobody waits).',
+              roles=('recorder',), minimum=-1, maximum=2 ** 31 - 1),
 )
 
 
@@ -131,6 +137,7 @@ class NodeSettings:
     map: str = ''
     bag_dir: str = ''
     map_feed_fd: int = -1
+    started_fd: int = -1
 
     def __post_init__(self):
         if self.role not in ROLES:

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import os
 import struct
 import sys
 import time
@@ -99,6 +100,21 @@ def clock_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def say_started(fd: int) -> None:
+    """Tell the supervisor, over the pipe ``fd`` (parameter ``started_fd``), that the
+    subscriptions exist: one byte, and the pipe closed.  A supervisor that has gone is no
+    reason to stop recording."""
+    try:
+        os.write(fd, b'1')
+    except OSError:
+        pass
+    finally:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+
+
 def subscription_qos(spec: T.QosSpec) -> QoSProfile:
     """What the recorder asks for: the publishers' reliability and durability, and
     :data:`RECORD_DEPTH` samples kept until they are taken."""
@@ -145,6 +161,8 @@ class RecorderNode(TeamNode):
                                                    if sp.name in drawn})
         self._poll_timer = self.create_timer(POLL_PERIOD_S, self.poll, clock=self.steady)
         self.get_logger().info(f'recorder: {len(self.subs)} topics into {self.bag.directory}')
+        if s.started_fd >= 0:
+            say_started(s.started_fd)
 
     def _subscribe(self, spec: T.TopicSpec):
         return self.create_subscription(

@@ -23,7 +23,12 @@ an error (the coordinator re-plans without it).
 ``--record DIR`` adds the recorder node (:mod:`wisar_sim.recorder_node`: every topic into the
 rosbag2 bag ``DIR``), which the team waits for before the search starts; ``--web PORT`` adds
 the live map (:mod:`wisar_sim.web.server`, http://127.0.0.1:PORT/).  Both are children like
-the nodes, and are stopped after them, so that they see everything the team published.
+the nodes, and are stopped after them, so that they see everything the team published.  The
+recorder is started first, as one starts ``ros2 bag record`` before the system it records:
+the team's processes are started once its subscriptions exist (it says so over a pipe,
+parameter ``started_fd``; at most :data:`RECORDER_HEAD_START_S` later), so that it matches
+their publishers while they start instead of after, on a machine that the starting team
+fills.
 
 Exit codes: 0 search completed (found or not), 1 run failed (a node failed to start, the
 world died, ``--max-wall-s`` passed), 2 bad command line or scenario, 130 interrupted by
@@ -37,6 +42,7 @@ import ctypes
 import json
 import math
 import os
+import select
 import shutil
 import signal
 import subprocess
@@ -46,6 +52,7 @@ import time
 from pathlib import Path
 
 from wisar_msgs_py import topics as T
+from wisar_msgs_py.fastdds import PROFILES_ENV, latched_profiles_xml, latched_topics
 from wisar_msgs_py.params import NodeSettings, write_params_file
 from wisar_msgs_py.scenario import ScenarioError, load_scenario
 from wisar_msgs_py.terrain import TerrainError
@@ -207,6 +214,10 @@ class Child:
         return '\n'.join(lines[-n:])
 
 
+#: The longest the team's start waits for the recorder's subscriptions (wall s); past it, the
+#: team starts anyway (and waits for the recorder's ready heartbeat as always).
+RECORDER_HEAD_START_S = 30.0
+
 #: Up to this many vehicles, each runs in a process of its own by default.
 ONE_PER_PROCESS_UP_TO = 16
 #: Above it, the vehicles are shared among about this many processes by default.
@@ -327,6 +338,21 @@ def clean_shared_memory() -> None:
             pass
 
 
+def child_env(base, run_dir: Path, vehicles, geo: bool = False) -> dict:
+    """The children's environment: ``base``, unbuffered, and (unless ``base`` names a Fast
+    DDS profiles file of its own) the profiles file ``run_dir/fastdds_profiles.xml``, written
+    here, that gives the writers of the team's latched topics (``vehicles``' team, ``geo``
+    or not) a short heartbeat period (:mod:`wisar_msgs_py.fastdds`)."""
+    env = dict(base)
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    if not env.get(PROFILES_ENV):
+        path = Path(run_dir) / 'fastdds_profiles.xml'
+        path.write_text(latched_profiles_xml(latched_topics(T.team_topics(vehicles, geo=geo))))
+        env[PROFILES_ENV] = str(path)
+    return env
+
+
 # ============================================================================ the run
 class Supervisor:
     def __init__(self, args, scenario, ctx, run_dir: Path):
@@ -336,6 +362,8 @@ class Supervisor:
         self.run_dir = run_dir
         self.children: list[Child] = []
         self._feed: tuple | None = None  # the recorder's pipe to the map (read, write)
+        self._started: tuple | None = None  # the recorder's pipe to us (read, write)
+        self.recorder_subscribed_s: float | None = None  # after t0, when it said so
         self.stop_signal: int | None = None
         self.events: list[dict] = []
         self.end_event: dict | None = None
@@ -393,7 +421,8 @@ class Supervisor:
         if self.args.record is not None:
             specs.append(('recorder', '', dict(
                 bag_dir=str(self.args.record.resolve()),
-                map_feed_fd=-1 if self._feed is None else self._feed[1])))
+                map_feed_fd=-1 if self._feed is None else self._feed[1],
+                started_fd=-1 if self._started is None else self._started[1])))
         for role, vehicle, extra in specs:
             st = NodeSettings(role=role, vehicle=vehicle, **common, **extra)
             name = vehicle or role
@@ -407,22 +436,60 @@ class Supervisor:
         if self.args.record is not None and self.args.web is not None:
             from wisar_sim.web.feed import make_pipe
             self._feed = make_pipe()
+        self._started = os.pipe() if self.args.record is not None else None
         try:
             self._start()
         finally:
             if self._feed is not None:  # the children have their ends; ours would keep
                 for fd in self._feed:  # the map from seeing the recorder's end of stream
                     os.close(fd)
+            if self._started is not None:
+                for fd in self._started:
+                    if fd >= 0:
+                        os.close(fd)
+                self._started = None
+
+    def _await_recorder(self) -> bool:
+        """Wait until the recorder says that its subscriptions exist, it exits (the pipe's
+        end of stream), a stop signal comes, or :data:`RECORDER_HEAD_START_S` pass.  Whether
+        to start the team: not after a stop signal, nor when the recorder has exited (the
+        watch reports how; the team would only be stopped again)."""
+        r, w = self._started
+        os.close(w)  # the recorder has its copy: its exit ends the stream
+        self._started = (r, -1)
+        t0 = time.monotonic()
+        while self.stop_signal is None and time.monotonic() - t0 < RECORDER_HEAD_START_S:
+            if select.select([r], [], [], 0.1)[0]:
+                said = os.read(r, 1)
+                if said:
+                    self.recorder_subscribed_s = time.monotonic() - self.t0
+                self.log(f'recorder subscribed in {time.monotonic() - t0:.1f} s'
+                         if said else 'recorder exited before subscribing')
+                return bool(said)
+        if self.stop_signal is not None:
+            return False
+        self.log(f'recorder not subscribed after {RECORDER_HEAD_START_S:g} s: starting the '
+                 f'team anyway')
+        return True
 
     def _start(self):
         params = self.write_params()
-        env = dict(os.environ)
-        env.setdefault('PYTHONUNBUFFERED', '1')
-        env.pop('ROS_LOCALHOST_ONLY', None)
+        env = child_env(os.environ, self.run_dir, [v.name for v in self.ctx.vehicles],
+                        geo=self.scenario.geo is not None)
         groups = vehicle_groups([v.name for v in self.ctx.vehicles],
                                 self.args.vehicles_per_process)
         grouped = {n: g for g in groups if len(g) > 1 for n in g}
-        for name, (st, path) in params.items():
+        order = list(params)
+        if 'recorder' in params:  # first (see the module docstring)
+            order.remove('recorder')
+            order.insert(0, 'recorder')
+        if self.args.web is not None:
+            self._start_map(params, env)
+        for name in order:
+            st, path = params[name]
+            if name != 'recorder' and self._started is not None and self._started[1] >= 0:
+                if not self._await_recorder():
+                    return self._write_pids()
             if name in grouped:
                 g = grouped[name]
                 if name != g[0]:
@@ -439,24 +506,33 @@ class Supervisor:
             argv = _executable(st.role, name) + ['--ros-args', '--params-file', str(path)]
             if st.role in ('uav', 'ugv'):
                 argv += ['-r', f'__ns:={st.namespace}']
-            fds = (st.map_feed_fd,) if st.role == 'recorder' and st.map_feed_fd >= 0 else ()
+            fds = (tuple(fd for fd in (st.map_feed_fd, st.started_fd) if fd >= 0)
+                   if st.role == 'recorder' else ())
             self.children.append(Child(name, argv, self.run_dir / f'{name}.log', env,
                                        pass_fds=fds))
             self.node_pid[name] = self.children[-1].pid
-        if self.args.web is not None:
-            argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
-                                         '--scenario', params['world'][0].scenario]
-            terrain = self.run_dir / 'context' / 'terrain.npz'
-            if terrain.is_file():  # drawn at once (the world's latched grids come later)
-                argv += ['--terrain', str(terrain)]
-            fds = ()
-            if self._feed is not None:
-                argv += ['--feed', str(self._feed[0])]
-                fds = (self._feed[0],)
-            self.children.append(Child('web', argv, self.run_dir / 'web.log', env,
-                                       pass_fds=fds))
-        # every node by its name (vehicles of a container: the container's pid), and the
-        # processes by theirs
+            if name == 'recorder':
+                self._write_pids()  # while the team waits for it
+        self._write_pids()
+
+    def _start_map(self, params, env):
+        """The live map's server (``--web``), before the team: its start-up (imports, the
+        terrain drawn from the context) takes the core that the recorder's leaves idle."""
+        argv = _executable('web') + ['--port', str(self.args.web), '--host', self.args.host,
+                                     '--scenario', params['world'][0].scenario]
+        terrain = self.run_dir / 'context' / 'terrain.npz'
+        if terrain.is_file():  # drawn at once (the world's latched grids come later)
+            argv += ['--terrain', str(terrain)]
+        fds = ()
+        if self._feed is not None:
+            argv += ['--feed', str(self._feed[0])]
+            fds = (self._feed[0],)
+        self.children.append(Child('web', argv, self.run_dir / 'web.log', env,
+                                   pass_fds=fds))
+
+    def _write_pids(self):
+        """``pids.json``: every node by its name (vehicles of a container: the container's
+        pid), and the processes by theirs."""
         self.node_pid.update({c.name: c.pid for c in self.children})
         # written whole, then renamed: a reader (a monitor, a test) never sees half of it
         tmp = self.run_dir / 'pids.json.tmp'
@@ -529,7 +605,7 @@ class Supervisor:
         executor = SingleThreadedExecutor(context=context)
         node = self._observer(context)
         executor.add_node(node)
-        world = self.children[0]
+        world = next((c for c in self.children if c.name == 'world'), None)
         ended_at = None
         try:
             while True:
@@ -545,7 +621,7 @@ class Supervisor:
                         self._child_exited(c)
                 if self.end_event is not None and ended_at is None:
                     ended_at = now
-                if world.returncode is not None:
+                if world is not None and world.returncode is not None:
                     # drain what is still in flight before judging
                     deadline = time.monotonic() + 0.5
                     while time.monotonic() < deadline and self.end_event is None:
@@ -560,6 +636,10 @@ class Supervisor:
                 if self.failed_start is not None:  # a node could not start: no point waiting
                     c = self.failed_start
                     return self._fail('start', c, self._death(c) + ' while starting')
+                if world is None and all(c.returncode is not None for c in self.children):
+                    # the recorder ended (cleanly) before it subscribed: no team was started
+                    rec = next((c for c in self.children if c.name == 'recorder'), None)
+                    return self._fail('start', rec, 'exited before it subscribed')
         finally:
             executor.remove_node(node)
             node.destroy_node()
@@ -657,6 +737,9 @@ class Supervisor:
             'stop_s': dict(self.stop_s),
             'startup_s': (round(self.clock_first[0] - self.t0, 3) if self.clock_first
                           else None),
+            'started_s': {c.name: round(c.started - self.t0, 3) for c in self.children},
+            'recorder_subscribed_s': (round(self.recorder_subscribed_s, 3)
+                                      if self.recorder_subscribed_s is not None else None),
             'plan_s': round(self.plan_s, 3) if self.plan_s is not None else None,
             'run_dir': str(self.run_dir),
             'bag': str(self.args.record) if self.args.record is not None else None,
