@@ -113,20 +113,21 @@ def test_fast_dds_parses_the_profiles(tmp_path):
 
 
 # ------------------------------------------------------------------------------ the start
-def _run(procs, tmp_path, *faults):
+def _run(procs, tmp_path, action):
+    """A recorded run whose recorder meets ``action`` (raise, hang) while it subscribes."""
     run_dir, out = tmp_path / 'run', tmp_path / 'summary.json'
+    fault = {'node': 'recorder', 'at': 'wisar_sim.recorder_node:RecorderNode._subscribe',
+             'action': action}
     child = procs.spawn([teamproc.RUN_TEAM, '--seed', '1', '--log-dir', str(run_dir),
                          '--summary', str(out), '--record', str(tmp_path / 'bag')],
-                        extra_env=teamproc.fault_env(*faults))
+                        extra_env=teamproc.fault_env(fault))
     return child, run_dir, out
 
 
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_recorder_that_fails_before_subscribing_fails_the_start(procs, tmp_path):
-    child, run_dir, out = _run(procs, tmp_path, {
-        'node': 'recorder', 'at': 'wisar_sim.recorder_node:RecorderNode._subscribe',
-        'action': 'raise'})
+    child, run_dir, out = _run(procs, tmp_path, 'raise')
     assert child.wait_exit(teamproc.START_S) == 1, child.describe()
     assert 'run_team: the recorder node exited with code 1: RuntimeError: injected fault' \
         in child.stderr(), child.describe()
@@ -141,9 +142,7 @@ def test_a_recorder_that_fails_before_subscribing_fails_the_start(procs, tmp_pat
 @pytest.mark.ros
 @pytest.mark.slow
 def test_sigterm_while_the_team_waits_for_the_recorder_leaves_nothing_behind(procs, tmp_path):
-    child, run_dir, out = _run(procs, tmp_path, {
-        'node': 'recorder', 'at': 'wisar_sim.recorder_node:RecorderNode._subscribe',
-        'action': 'hang'})
+    child, run_dir, out = _run(procs, tmp_path, 'hang')
     rosproc.wait_for(lambda: 'recorder' in teamproc.pids(run_dir) or not child.running(), 60,
                      'the recorder to be started')
     pids = teamproc.pids(run_dir)
