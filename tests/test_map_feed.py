@@ -229,7 +229,8 @@ def test_recorder_feeds_the_map_what_it_takes(ros_context, ros_executor, ros_nod
     assert topics[-1] is None
     fed = {g[0]: decode_cdr(g[2], g[1]) for g in got if g[0]}
     assert C.from_stamp(fed[T.CLOCK].clock) == 8002.0  # the latest of the poll
-    assert [p.pose.position.x for p in fed['/uav_1/path'].poses] == list(t)
+    assert fed['/uav_1/path'].x.tolist() == list(t)  # read straight from its CDR
+    assert fed['/uav_1/path'].y.tolist() == list(-t)
     assert [json.loads(decode_cdr(g[2], g[1]).data)['k'] for g in got
             if g[0] == T.REPORTS] == [0, 1, 2]
     assert rec.bag.message_count == 10
@@ -311,3 +312,61 @@ def test_a_joining_map_subscribes_to_a_vehicle_the_reports_named_first(ros_conte
     assert pose.get_subscription_count() == 0  # the poses come from the reports
     ros_executor.remove_node(node)
     node.destroy_node()
+
+
+def _path_msg(rng, n, frame_ids, stamp=(8000, 250_000_000)):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    msg = Path()
+    msg.header.frame_id = 'map'
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    for i in range(n):
+        p = PoseStamped()
+        p.header.frame_id = frame_ids[i % len(frame_ids)]
+        p.header.stamp.sec = int(8000 + i)
+        p.header.stamp.nanosec = int(rng.integers(0, 1_000_000_000))
+        p.pose.position.x, p.pose.position.y, p.pose.position.z = rng.normal(0, 3000, 3)
+        p.pose.orientation.z, p.pose.orientation.w = 0.6, 0.8
+        msg.poses.append(p)
+    return msg
+
+
+@pytest.mark.parametrize('n', [0, 1, 2, 3, 57, 1000])
+@pytest.mark.parametrize('frame', ['map', 'm', 'ab', 'abcdefg', ''])
+def test_plans_read_straight_from_cdr_equal_rclpys(n, frame):
+    """path_from_cdr against rclpy's deserialisation: the same floats for every pose (each
+    frame id length puts the first pose's doubles at another padding), and the same map
+    record from either."""
+    from rclpy.serialization import serialize_message
+    from wisar_msgs_py.ros2cli import installed_decoder
+    from wisar_sim.web.feed import PathArrays, decode_cdr, path_from_cdr
+    from wisar_sim.web.state import MapState
+    rng = np.random.default_rng(n * 31 + len(frame))
+    cdr = serialize_message(_path_msg(rng, n, [frame]))
+    fast = path_from_cdr(cdr)
+    assert isinstance(fast, PathArrays) and isinstance(decode_cdr(cdr, 'nav_msgs/msg/Path'),
+                                                       PathArrays)
+    msg = installed_decoder('nav_msgs/msg/Path')(cdr)
+    assert fast.stamp_s == C.from_stamp(msg.header.stamp)
+    assert fast.x.tolist() == [p.pose.position.x for p in msg.poses]
+    assert fast.y.tolist() == [p.pose.position.y for p in msg.poses]
+    assert fast.t.tolist() == [C.from_stamp(p.header.stamp) for p in msg.poses]
+    a, b = MapState(['uav_1']), MapState(['uav_1'])
+    a.ingest('/uav_1/path', fast)
+    b.ingest('/uav_1/path', msg)
+    assert json.dumps(a.since(0)) == json.dumps(b.since(0)) and a.dropped == 0
+
+
+def test_plans_that_do_not_share_one_layout_are_decoded_by_rclpy():
+    from rclpy.serialization import serialize_message
+    from wisar_sim.web.feed import decode_cdr, path_from_cdr
+    rng = np.random.default_rng(5)
+    mixed = serialize_message(_path_msg(rng, 20, ['map', 'odom_frame']))
+    assert path_from_cdr(mixed) is None
+    msg = decode_cdr(mixed, 'nav_msgs/msg/Path')  # rclpy's message
+    assert [p.header.frame_id for p in msg.poses[:2]] == ['map', 'odom_frame']
+    good = serialize_message(_path_msg(rng, 20, ['map']))
+    assert path_from_cdr(good[:-30]) is None  # cut short
+    assert path_from_cdr(good + b'\0' * 16) is None  # too long for its count
+    assert path_from_cdr(b'\x00\x00' + good[2:]) is None  # big-endian: not read here
+    assert path_from_cdr(good[:10]) is None

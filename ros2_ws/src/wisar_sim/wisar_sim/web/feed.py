@@ -48,12 +48,84 @@ _I = struct.Struct('<I')
 
 
 _DECODERS: dict = {}
+_PATH = 'nav_msgs/msg/Path'
+
+
+class PathArrays:
+    """A ``nav_msgs/Path`` read straight from its CDR bytes (:func:`path_from_cdr`): the
+    header's time and each pose's position and time as arrays, the parts the map draws.
+    rclpy's decoding builds four Python objects per pose (the plans of example1 hold 69,000
+    poses in all: 1.4 of the map server's 2.9 CPU s of decoding)."""
+
+    __slots__ = ('stamp_s', 'x', 'y', 't')
+
+    def __init__(self, stamp_s: float, x, y, t):
+        self.stamp_s, self.x, self.y, self.t = stamp_s, x, y, t
+
+
+def _pad(offset: int, n: int) -> int:
+    """``offset`` (from the start of the CDR body, after its 4-byte encapsulation header)
+    rounded up to a multiple of ``n``."""
+    return -(-offset // n) * n
+
+
+def path_from_cdr(cdr: bytes) -> PathArrays | None:
+    """A ``nav_msgs/Path`` in little-endian plain CDR (what Fast DDS writes on this host) as
+    :class:`PathArrays`, when all its poses share one layout (the same frame id length,
+    so the same stride); None otherwise, or for bytes that do not fit the type (rclpy then
+    decodes them, or says why not).  Same floats as rclpy's message gives."""
+    import numpy as np
+    n_bytes = len(cdr)
+    if n_bytes < 16 or cdr[0] != 0 or cdr[1] != 1:  # CDR_LE only
+        return None
+    body = 4
+    try:
+        sec, nsec, flen = struct.unpack_from('<iII', cdr, body)
+        o = _pad(12 + flen, 4)  # the frame id's chars (with their NUL), then the count
+        (count,) = struct.unpack_from('<I', cdr, body + o)
+        o += 4
+        stamp_s = sec + nsec * 1e-9
+        if count == 0:
+            empty = np.zeros(0)
+            return PathArrays(stamp_s, empty, empty, empty) if body + o <= n_bytes else None
+        # the first pose, where it falls; each one after it starts on a multiple of 8 (the
+        # end of the doubles before it), so with one frame id length they share one stride
+        sec0, nsec0, plen = struct.unpack_from('<iII', cdr, body + o)
+        pos0 = _pad(o + 12 + plen, 8)
+        x0, y0 = struct.unpack_from('<dd', cdr, body + pos0)
+    except struct.error:
+        return None
+    o1 = pos0 + 56  # seven doubles: position and orientation
+    pos = _pad(12 + plen, 8)  # a later pose's position, from that pose's start
+    stride = pos + 56
+    end = o1 + (count - 1) * stride
+    if not 0 <= n_bytes - body - end < 8:
+        return None  # a size that does not fit one stride
+    raw = np.frombuffer(cdr, dtype=np.uint8, count=n_bytes)
+
+    def column(dtype, at):
+        if count == 1:
+            return np.zeros(0, dtype=dtype)
+        return np.ndarray((count - 1,), dtype=dtype, buffer=raw, offset=body + o1 + at,
+                          strides=(stride,))
+    if not (column('<u4', 8) == plen).all():
+        return None  # frame ids of other lengths
+    t = np.concatenate(([sec0 + nsec0 * 1e-9], column('<i4', 0).astype(np.float64)
+                        + column('<u4', 4).astype(np.float64) * 1e-9))
+    x = np.concatenate(([x0], column('<f8', pos)))
+    y = np.concatenate(([y0], column('<f8', pos + 8)))
+    return PathArrays(stamp_s, x, y, t)
 
 
 def decode_cdr(cdr: bytes, type_name: str):
     """The message of type ``type_name`` (``pkg/msg/Type``) in the CDR bytes ``cdr``: the
     object rclpy hands a subscriber (:func:`wisar_msgs_py.ros2cli.installed_decoder`, one per
-    type); ValueError for a type that is not installed."""
+    type), or for a plan its :class:`PathArrays` (:func:`path_from_cdr`); ValueError for a
+    type that is not installed."""
+    if type_name == _PATH:
+        fast = path_from_cdr(cdr)
+        if fast is not None:
+            return fast
     dec = _DECODERS.get(type_name)
     if dec is None:
         from wisar_msgs_py.ros2cli import installed_decoder

@@ -190,16 +190,23 @@ class MapState:
                    'y': _r(y), 'yaw': _r(C.quaternion_yaw(msg.pose.orientation), 3)})
 
     def _path(self, v, msg):
-        poses = msg.poses
-        n = len(poses)
-        idx = range(n) if n <= PATH_POINTS else np.unique(
+        """A plan: rclpy's ``nav_msgs/Path``, or the feed's
+        :class:`~wisar_sim.web.feed.PathArrays` of one (the same record)."""
+        arrays = hasattr(msg, 'stamp_s')
+        n = len(msg.x) if arrays else len(msg.poses)
+        idx = list(range(n)) if n <= PATH_POINTS else np.unique(
             np.linspace(0, n - 1, PATH_POINTS).round().astype(int)).tolist()
-        pts = []
-        for i in idx:
-            p = poses[i]
-            pts.append([_r(p.pose.position.x), _r(p.pose.position.y),
-                        _r(C.from_stamp(p.header.stamp), 1)])
-        self._add({'k': 'path', 't': C.from_stamp(msg.header.stamp), 'v': v, 'pts': pts})
+        if arrays:
+            t_msg = msg.stamp_s
+            xs, ys, ts = (a[idx].tolist() for a in (msg.x, msg.y, msg.t))
+        else:
+            t_msg = C.from_stamp(msg.header.stamp)
+            sel = [msg.poses[i] for i in idx]
+            xs = [p.pose.position.x for p in sel]
+            ys = [p.pose.position.y for p in sel]
+            ts = [C.from_stamp(p.header.stamp) for p in sel]
+        pts = [[_r(x), _r(y), _r(t, 1)] for x, y, t in zip(xs, ys, ts)]
+        self._add({'k': 'path', 't': t_msg, 'v': v, 'pts': pts})
 
     def _odom(self, kind, v, msg):
         p, lin = msg.pose.pose.position, msg.twist.twist.linear
