@@ -262,9 +262,9 @@ def test_live_map_draws_each_vehicle_at_its_pose(run, engine_run):
         assert 8160.0 - 120.0 <= t <= 8160.0, (name, t)  # of the moment shown
 
 
-@pytest.mark.parametrize('fps', [2, 3])
+@pytest.mark.parametrize('fps', [1, 3])
 def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
-    """New records are drawn at most ``?fps=`` times a second (default 2), the last of them
+    """New records are drawn at most ``?fps=`` times a second (default 1), the last of them
     too: counted as the changes of the sim clock on the page while a clock ticks 20 times a
     second (the server pushes 5 times a second)."""
     from rosgraph_msgs.msg import Clock
@@ -284,7 +284,7 @@ def test_live_records_redraw_the_map_at_most_fps_times_a_second(browser, fps):
     pg = browser.new_page(viewport={'width': 1400, 'height': 860}, bypass_csp=True)
     try:
         url = server.url
-        pg.goto(f'{url}?fps={fps}' if fps != 2 else url)  # 2: the default
+        pg.goto(f'{url}?fps={fps}' if fps != 1 else url)  # 1: the default
         pg.wait_for_selector('#sim-time:text("8000 s")')
         pg.evaluate("""() => { window.__changes = 0;
             new MutationObserver(() => { window.__changes++; }).observe(

@@ -377,10 +377,11 @@ function invalidate() {
   if (!framePending) { framePending = true; requestAnimationFrame(frame); }
 }
 // New records redraw the map at most LIVE_FPS times a second (?fps=N in the address, 0.2 to
-// 30; default 2): any frame costs a browser without a GPU 7-30 ms of CPU however little
-// has changed (headless Chromium, 1400 x 860), a redraw per push (5 a second) more than a
-// tenth of a core beside the team.  A pan, a zoom, the timeline or playing are drawn at once.
-const LIVE_FPS = Math.min(Math.max(parseFloat(new URLSearchParams(location.search).get('fps')) || 2, 0.2), 30);
+// 30; default 1, a redraw per step of a search paced at real time): any frame costs a
+// browser without a GPU 7-30 ms of CPU however little has changed (headless Chromium,
+// 1400 x 860), a redraw per push (5 a second) more than a tenth of a core beside the team.
+// A pan, a zoom, the timeline or playing are drawn at once.
+const LIVE_FPS = Math.min(Math.max(parseFloat(new URLSearchParams(location.search).get('fps')) || 1, 0.2), 30);
 let lastFrameAt = -Infinity, recordsTimer = null;
 function invalidateRecords() {
   S.dirty = true;
