@@ -479,17 +479,11 @@ class Supervisor:
         groups = vehicle_groups([v.name for v in self.ctx.vehicles],
                                 self.args.vehicles_per_process)
         grouped = {n: g for g in groups if len(g) > 1 for n in g}
-        order = list(params)
-        if 'recorder' in params:  # first (see the module docstring)
-            order.remove('recorder')
-            order.insert(0, 'recorder')
         if self.args.web is not None:
             self._start_map(params, env)
-        for name in order:
+        # the recorder first (see the module docstring), then the team
+        for name in sorted(params, key=lambda n: n != 'recorder'):
             st, path = params[name]
-            if name != 'recorder' and self._started is not None and self._started[1] >= 0:
-                if not self._await_recorder():
-                    return self._write_pids()
             if name in grouped:
                 g = grouped[name]
                 if name != g[0]:
@@ -513,6 +507,8 @@ class Supervisor:
             self.node_pid[name] = self.children[-1].pid
             if name == 'recorder':
                 self._write_pids()  # while the team waits for it
+                if not self._await_recorder():
+                    break
         self._write_pids()
 
     def _start_map(self, params, env):
@@ -636,10 +632,11 @@ class Supervisor:
                 if self.failed_start is not None:  # a node could not start: no point waiting
                     c = self.failed_start
                     return self._fail('start', c, self._death(c) + ' while starting')
-                if world is None and all(c.returncode is not None for c in self.children):
-                    # the recorder ended (cleanly) before it subscribed: no team was started
-                    rec = next((c for c in self.children if c.name == 'recorder'), None)
-                    return self._fail('start', rec, 'exited before it subscribed')
+                if world is None:  # the recorder ended before it subscribed (cleanly: an
+                    # exit code would have failed the start above), and no team was started
+                    rec = next(c for c in self.children if c.name == 'recorder')
+                    if rec.returncode is not None:
+                        return self._fail('start', rec, 'exited before it subscribed')
         finally:
             executor.remove_node(node)
             node.destroy_node()
