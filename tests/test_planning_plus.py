@@ -417,6 +417,64 @@ def test_finds_more_than_the_paper_method_on_fixed_targets():
     assert max(scores) - chosen['score'] <= math.sqrt(chosen['discordant']) / n + 1e-4
 
 
+def _check_found(plan, sc, curves, n=3000, seed=99):
+    """Share of ``n`` independent model samples (a stream of their own) the plan finds,
+    by the planner's own rule (a UAV find counts when a UGV can still confirm it)."""
+    ev = make_eval_set(sc.target.model, None, curves, plan.t_start_s, plan.t_end_s, n, 10.0,
+                       np.random.default_rng(seed))
+    s = PlanScorer(ev, plan.t_end_s)
+    specs = {v.name: v for v in sc.team.vehicles}
+    vt = float(sc.target.model.speed_max_mps)
+    t_u = np.full(ev.n, np.inf)
+    for name, tr in plan.trajectories.items():
+        if specs[name].kind == 'uav':
+            t_u = np.minimum(t_u, s.uav_times(tr, specs[name].radius_m,
+                                              specs[name].speed_mps, vt))
+    g = [name for name in plan.trajectories if specs[name].kind == 'ugv']
+    trs = [plan.trajectories[name] for name in g]
+    t_g = s.ugv_times(trs, [specs[name].radius_m for name in g])
+    return float(np.mean(s.team_found(t_u, t_g, trs, [specs[name].speed_mps for name in g])))
+
+
+def _strong(n_uav):
+    """``n_uav`` fast UAVs (80 m/s, 40 m) called early: one pass can cover the whole
+    distribution before the end."""
+    sc = _scenario(n_uav=n_uav, t0=1800.0, t1=3600.0)
+    uavs = tuple(dataclasses.replace(u, speed_mps=80.0, radius_m=40.0) for u in sc.team.uavs)
+    return dataclasses.replace(sc, team=dataclasses.replace(sc.team, uavs=uavs))
+
+
+@pytest.mark.parametrize('n_uav', [2, 3])
+def test_a_team_that_finishes_early_sweeps_a_narrower_band_again(curves, n_uav):
+    """Where the widest band's single pass covers the whole distribution and ends early,
+    the joint choice also tries a narrower band swept twice, and that plan finds more of
+    independent samples than the best single pass.  A team that cannot finish tries no
+    second pass (the same candidates, the same plan)."""
+    o = dataclasses.replace(FAST, samples=300, band_starts_pct=(5.0, 20.0))
+    sc = _strong(n_uav)
+    one = plan_team(sc, curves, None, options=dataclasses.replace(o, passes=(1,)))
+    two = plan_team(sc, curves, None, options=o)
+    assert o.passes == (1, 2)
+    early = {c['band_pct'][0] for c in one.info['candidates']
+             if c['band_pct'][1] == 100.0 and c['progress'] > 1.0}
+    assert early  # the premise: some band start's single pass ends early
+    twice = [c for c in two.info['candidates'] if c['passes'] == 2]
+    assert {c['band_pct'][0] for c in twice} == early
+    for c in twice:
+        assert c['band_pct'][1] < 100.0 and 1.0 < c['progress'] <= 2.0
+    assert two.info['uav_band_pct'][1] < 100.0
+    assert max(two.info['uav_progress'].values()) > 1.0
+    got1, got2 = _check_found(one, sc, curves), _check_found(two, sc, curves)
+    assert got2 > got1 + 0.005, (got1, got2)
+    # A team that cannot finish one pass: no second-pass candidates, the same plan.
+    weak = _scenario()
+    a = plan_team(weak, curves, None, options=dataclasses.replace(o, passes=(1,)))
+    b = plan_team(weak, curves, None, options=o)
+    assert all(c['passes'] == 1 for c in b.info['candidates'])
+    for name in a.trajectories:
+        assert_array_equal(a.trajectories[name].xy, b.trajectories[name].xy)
+
+
 # ------------------------------------------------------------------------------ closers
 
 def test_pursue_keeps_to_speed_and_ground_and_reaches_the_goal():

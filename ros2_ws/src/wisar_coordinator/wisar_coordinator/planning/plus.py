@@ -82,6 +82,7 @@ class PlusOptions(TeamPlanOptions):
     closing_s: tuple = (300.0, 600.0, 1200.0, 1800.0)
     closers_per_uav: tuple = (1, 2, 3, 5)
     closer_window_s: float = 240.0
+    passes: tuple = (1, 2)
 
     def validate(self):
         def bad(key, problem):
@@ -964,57 +965,76 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         def fly(bands):
             """Serpentine candidates for the ``(a, b)`` bands, flown together, scored."""
             specs, owner = [], []
-            for a, b in bands:
+            for a, b, P in bands:
                 for name, v, r in uavs:
-                    sec, prog = groups[a][name]
+                    sec, prog = groups[a, P][name]
                     specs.append(SerpentineSpec(s.positions[name], t0, t_end, v, r, (a, b),
                                                 sec, prog, o.lane_spacing))
-                    owner.append((a, b, name))
+                    owner.append((a, b, P, name))
             by = {}
-            for (a, b, name), sim in zip(owner, simulate_serpentines(
+            for (a, b, P, name), sim in zip(owner, simulate_serpentines(
                     curves, specs, dtheta_rad=o.dtheta_rad)):
-                by.setdefault((a, b), {})[name] = sim
+                by.setdefault((a, b, P), {})[name] = sim
             out = []
-            for (a, b), team in by.items():
+            for (a, b, P), team in by.items():
                 each = {n: scorer.uav_times(team[n].trajectory, rad[n], spd[n], vt_max)
                         for n in team}
                 t_u = np.min(np.stack(list(each.values())), axis=0)
-                out.append({'a': a, 'b': b, 'sims': team, 'uav_t': t_u, 'uav_each': each,
+                out.append({'a': a, 'b': b, 'passes': P, 'sims': team, 'uav_t': t_u,
+                            'uav_each': each,
                             'uav_score': float(np.sum(scorer.w * (t_u <= t_end))
                                                / scorer.w.sum()),
                             'progress': max(sim.progress for sim in team.values())})
             return out
 
-        first = []
-        for a in sorted(set(float(x) for x in o.band_starts_pct)):
-            bs = _band_ends(curves, a, t0, t_end, t_mid, sweep, (0.8, 0.9, 1.0, 1.1),
-                            o.min_band_pct)
-            bs = sorted(set(round(float(b), 2) for b in bs if b > a))
-            rho = float(curves.mean_radius(t_mid, 0.5 * (a + bs[-1])))
-            n_sec = max(len(uavs), int(round(TWO_PI * rho / o.lane_length_m)))
-            groups[a] = uav_groups(curves, uavs, s.positions, t0, a, n_sec)
-            first += [(a, b) for b in bs]
-        cands = fly(first)
-        # Per band start, the band end at which the first pass ends at t_end (a sweep that
-        # ends early starts over on ground it has just swept; one that ends short leaves
-        # sectors unswept): interpolated between the ends tried that bracket it, and flown.
-        more = []
-        for a in sorted(groups):
-            mine = sorted((c for c in cands if c['a'] == a), key=lambda c: c['b'])
-            for c0, c1 in zip(mine, mine[1:]):
-                p0, p1 = c0['progress'], c1['progress']
-                if p0 > 1.0 >= p1 and p0 - p1 > 1e-6:
-                    b = c0['b'] + (c1['b'] - c0['b']) * (p0 - 0.995) / (p0 - p1)
-                    if c0['b'] + 0.05 < b < c1['b'] - 0.05:
-                        more.append((a, round(float(b), 2)))
-        if more:
-            cands += fly(more)
+        def round_of(P, starts):
+            """Every start's best band for ``P`` passes: candidate ends from the area the
+            team sweeps in ``1 / P`` of the search, and per start the end at which the
+            ``P``-th pass ends at ``t_end`` (interpolated between the ends tried that
+            bracket it, and flown): a sweep that ends early starts over on ground it has
+            just swept, one that ends short leaves sectors unswept."""
+            first = []
+            for a in starts:
+                bs = _band_ends(curves, a, t0, t_end, t_mid, sweep / P, (0.8, 0.9, 1.0, 1.1),
+                                o.min_band_pct)
+                bs = sorted(set(round(float(b), 2) for b in bs if b > a))
+                rho = float(curves.mean_radius(t_mid, 0.5 * (a + bs[-1])))
+                n_sec = max(len(uavs), int(round(TWO_PI * rho / o.lane_length_m)))
+                groups[a, P] = uav_groups(curves, uavs, s.positions, t0, a, n_sec)
+                first += [(a, b, P) for b in bs]
+            flown = fly(first)
+            more = []
+            for a in starts:
+                mine = sorted((c for c in flown if c['a'] == a), key=lambda c: c['b'])
+                for c0, c1 in zip(mine, mine[1:]):
+                    p0, p1 = c0['progress'], c1['progress']
+                    if p0 > P >= p1 and p0 - p1 > 1e-6:
+                        b = c0['b'] + (c1['b'] - c0['b']) * (p0 - (P - 0.005)) / (p0 - p1)
+                        if c0['b'] + 0.05 < b < c1['b'] - 0.05:
+                            more.append((a, round(float(b), 2), P))
+            if more:
+                flown += fly(more)
+            best = {}
+            for a in starts:
+                mine = [c for c in flown if c['a'] == a]
+                fit = [c for c in mine if c['progress'] <= P]
+                best[a] = (max(fit, key=lambda c: c['progress']) if fit
+                           else min(mine, key=lambda c: c['progress']))
+            return best
+
+        # One pass over the widest band the team can sweep; where that band is the whole
+        # distribution and its pass ends early, a narrower band swept P times, for each P
+        # of ``passes`` in turn (a target under trees, or missed between two lanes, gets
+        # another chance on the ground where the mass is densest).
         best_b = {}
-        for a in sorted(groups):
-            mine = [c for c in cands if c['a'] == a]
-            fit = [c for c in mine if c['progress'] <= 1.0]
-            best_b[a] = (max(fit, key=lambda c: c['progress']) if fit
-                         else min(mine, key=lambda c: c['progress']))
+        starts = sorted(set(float(x) for x in o.band_starts_pct))
+        for P in sorted(set(int(x) for x in o.passes) | {1}):
+            if not starts:
+                break
+            got = round_of(P, starts)
+            best_b.update({(a, P): c for a, c in got.items()})
+            starts = [a for a, c in got.items() if c['b'] >= 100.0 - 1e-9
+                      and c['progress'] > P]
         cands = list(best_b.values())
     else:
         cands = [{'a': None, 'b': None, 'sims': {}, 'uav_t': np.full(ev.n, np.inf),
@@ -1064,7 +1084,9 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     near = [c for c in cands if top['score'] - c['score'] <= math.sqrt(
         np.sum(scorer.w * (top['found'] != c['found'])) * scorer.w.max()) / wsum]
     best = max(near, key=lambda c: (c['uav_found'], c['score']))
-    info['candidates'] = [{'band_pct': (c['a'], c['b']), 'near_ugvs': c['n_near'],
+    info['candidates'] = [{'band_pct': (c['a'], c['b']), 'passes': c.get('passes', 1),
+                           'progress': round(float(c.get('progress', 0.0)), 3),
+                           'near_ugvs': c['n_near'],
                            'score': round(c['score'], 4),
                            'uav_score': round(c['uav_score'], 4),
                            'discordant': int(np.sum(top['found'] != c['found'])),
