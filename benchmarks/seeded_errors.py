@@ -313,6 +313,10 @@ SEEDS = [
          'candidates more than a standard error below the best', PLUS,
          one("near = [c for c in cands if top['score'] - c['score'] <= math.sqrt(",
              "near = [c for c in cands if top['score'] - c['score'] > math.sqrt("), T_PLUS),
+    Seed('plus-one-pass', 'proposed_plus (joint choice)', 'no band solved for two passes, '
+         'even where one pass ends early', PLUS,
+         one("            starts = [a for a, c in got.items() if c['b'] >= 100.0 - 1e-9",
+             "            starts = [a for a, c in got.items() if c['b'] > 100.0"), T_PLUS),
     Seed('plus-not-a-method', 'proposed_plus (tools)', 'the method missing from the names a '
          'scenario or tool accepts', SCN,
          one("METHODS = ('proposed', 'am1', 'am2', 'proposed_plus')",
