@@ -314,7 +314,7 @@ SEEDS = [
          one("near = [c for c in cands if top['score'] - c['score'] <= math.sqrt(",
              "near = [c for c in cands if top['score'] - c['score'] > math.sqrt("), T_PLUS),
     Seed('plus-one-pass', 'proposed_plus (joint choice)', 'no band solved for two passes, '
-         'even where one pass ends early', PLUS,
+         'even where the band reaches 100 %', PLUS,
          one("            starts = [a for a, c in got.items() if c['b'] >= 100.0 - 1e-9",
              "            starts = [a for a, c in got.items() if c['b'] > 100.0"), T_PLUS),
     Seed('plus-not-a-method', 'proposed_plus (tools)', 'the method missing from the names a '

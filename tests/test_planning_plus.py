@@ -446,30 +446,33 @@ def _strong(n_uav):
 
 @pytest.mark.parametrize('n_uav', [2, 3])
 def test_a_team_that_finishes_early_sweeps_a_narrower_band_again(curves, n_uav):
-    """Where the widest band's single pass covers the whole distribution and ends early,
-    the joint choice also tries a narrower band swept twice, and that plan finds more of
-    independent samples than the best single pass.  A team that cannot finish tries no
-    second pass (the same candidates, the same plan)."""
+    """Where a band start's single pass covers the whole distribution (to 100 %), the
+    joint choice also tries a narrower band swept twice; for a team whose single pass ends
+    early, that plan finds more of independent samples than the best single pass.  A team
+    whose bands stop short of 100 % tries no second pass (the same candidates, the same
+    plan)."""
     o = dataclasses.replace(FAST, samples=300, band_starts_pct=(5.0, 20.0))
     sc = _strong(n_uav)
     one = plan_team(sc, curves, None, options=dataclasses.replace(o, passes=(1,)))
     two = plan_team(sc, curves, None, options=o)
     assert o.passes == (1, 2)
-    early = {c['band_pct'][0] for c in one.info['candidates']
-             if c['band_pct'][1] == 100.0 and c['progress'] > 1.0}
-    assert early  # the premise: some band start's single pass ends early
+    whole = {c['band_pct'][0] for c in one.info['candidates'] if c['band_pct'][1] == 100.0}
+    # the premise: some band start's single pass covers the whole distribution and ends early
+    assert any(c['band_pct'][1] == 100.0 and c['progress'] > 1.0
+               for c in one.info['candidates'])
     twice = [c for c in two.info['candidates'] if c['passes'] == 2]
-    assert {c['band_pct'][0] for c in twice} == early
+    assert {c['band_pct'][0] for c in twice} == whole
     for c in twice:
-        assert c['band_pct'][1] < 100.0 and 1.0 < c['progress'] <= 2.0
+        assert c['band_pct'][1] < 100.0 and c['progress'] <= 2.0
     assert two.info['uav_band_pct'][1] < 100.0
     assert max(two.info['uav_progress'].values()) > 1.0
     got1, got2 = _check_found(one, sc, curves), _check_found(two, sc, curves)
     assert got2 > got1 + 0.005, (got1, got2)
-    # A team that cannot finish one pass: no second-pass candidates, the same plan.
+    # A team whose bands stop short of 100 %: no second-pass candidates, the same plan.
     weak = _scenario()
     a = plan_team(weak, curves, None, options=dataclasses.replace(o, passes=(1,)))
     b = plan_team(weak, curves, None, options=o)
+    assert all(c['band_pct'][1] < 100.0 for c in a.info['candidates'])
     assert all(c['passes'] == 1 for c in b.info['candidates'])
     for name in a.trajectories:
         assert_array_equal(a.trajectories[name].xy, b.trajectories[name].xy)

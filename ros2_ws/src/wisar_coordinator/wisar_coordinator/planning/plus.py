@@ -1023,9 +1023,9 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
             return best
 
         # One pass over the widest band the team can sweep; where that band is the whole
-        # distribution and its pass ends early, a narrower band swept P times, for each P
-        # of ``passes`` in turn (a target under trees, or missed between two lanes, gets
-        # another chance on the ground where the mass is densest).
+        # distribution (its far tail is kilometres wide), also a narrower band swept P
+        # times, for each P of ``passes`` in turn: a target under trees, or missed between
+        # two lanes, gets another chance on the ground where the mass is densest.
         best_b = {}
         starts = sorted(set(float(x) for x in o.band_starts_pct))
         for P in sorted(set(int(x) for x in o.passes) | {1}):
@@ -1033,8 +1033,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                 break
             got = round_of(P, starts)
             best_b.update({(a, P): c for a, c in got.items()})
-            starts = [a for a, c in got.items() if c['b'] >= 100.0 - 1e-9
-                      and c['progress'] > P]
+            starts = [a for a, c in got.items() if c['b'] >= 100.0 - 1e-9]
         cands = list(best_b.values())
     else:
         cands = [{'a': None, 'b': None, 'sims': {}, 'uav_t': np.full(ev.n, np.inf),
