@@ -34,9 +34,12 @@ The two close in on the true value as ``N`` grows: both are printed (``bound`` a
 identification and the vehicles' need to fly continuous paths are relaxed away (so it is
 loose where the team is strong: near 1 for three UAVs).
 
-Status: an *estimate* of that relaxation, not a proven upper bound.  The evenness within
-cells (and a path counted in the cell it is in at the middle of a slot) is assumed, not
-shown; docs/results.md gives its convergence in cells, slots and ``N``.
+Status: the value of that relaxation, estimated from both sides (``bound`` above, ``holdout``
+below); docs/results.md gives its convergence in cells, slots and ``N``: for ``table1`` at
+5 m the two meet at 0.57 with 400 m cells and 50,000 paths, and the midpoints agree within
+0.002 for 200 m cells and for 120 s slots, so the evenness within cells costs little there.
+It bounds a real search only under that evenness (and with a path counted in the cell it
+is in at the middle of a slot): assumed, not proven.
 
 The figures print as one line per scenario, UGV radius, slot, cell and ``N`` (several
 values of each make the convergence study); ``--json`` also writes them, after every line.
