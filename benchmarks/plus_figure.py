@@ -119,7 +119,7 @@ def figure(by, bound, out):
             b = bound.get((name, r))
             if b is not None:
                 ax.hlines(b['bound'] * d['targets'], i - 0.45, i + 0.45, colors='black',
-                          linewidth=2, label='bound (LP estimate)' if i == 0 else None)
+                          linewidth=2, label='bound (space-time LP)' if i == 0 else None)
         ax.set_xticks(x, [f'UGV {r:g} m' for r in radii])
         ax.set_ylabel(f'targets found of {d["targets"]}')
         ax.set_title(name)
