@@ -417,6 +417,14 @@ def test_finds_more_than_the_paper_method_on_fixed_targets():
     assert max(scores) - chosen['score'] <= math.sqrt(chosen['discordant']) / n + 1e-4
 
 
+@pytest.mark.parametrize('passes', [(), (0,), (1, 2.0), (True,), 2, (11,)])
+def test_bad_pass_counts_are_refused_with_one_line(passes):
+    with pytest.raises(ValueError, match=r'^PlusOptions\.passes: must list pass counts '
+                                         r'from 1 to 10, got '):
+        PlusOptions(passes=passes).validate()
+    PlusOptions(passes=(1, 2, 3)).validate()
+
+
 def _check_found(plan, sc, curves, n=3000, seed=99):
     """Share of ``n`` independent model samples (a stream of their own) the plan finds,
     by the planner's own rule (a UAV find counts when a UGV can still confirm it)."""

@@ -36,6 +36,9 @@ undetected mass is when the searcher arrives) in receding-horizon form:
   density that maximises the detections is ``phi = max(0, ln(g / lambda))`` (Stone), ``g`` the
   undetected mass per area of a percentile band, ``lambda`` set by the UGVs' total sweep
   ``sum 2 r v T``; UGVs sit at the quantiles of that effort.
+* **Two passes where the band reaches 100 %.**  For a team strong enough to sweep the whole
+  distribution, the far tail (kilometres wide) costs much of the pass; for those band starts
+  a narrower band solved for two passes is tried too, and the scores decide.
 * **Joint choice.**  The UAV band's start ``a`` (with its solved end) is chosen among
   ``band_starts_pct`` by the team's score on the planners' model samples: a sample counts
   when a UGV detects it, or when a UAV detects it and some UGV can still reach it by
@@ -70,7 +73,9 @@ class PlusOptions(TeamPlanOptions):
     the search); ``lane_spacing``: lane spacing in sensor widths, measured in percentile
     (1: abutting lanes); ``band_starts_pct``: candidate starts ``a`` of the UAV band;
     ``dtheta_rad``: bearing step within a lane; ``effort_bin_pct``: width of the percentile
-    bands of the UGV allocation; ``min_band_pct``: narrowest UAV band tried."""
+    bands of the UGV allocation; ``min_band_pct``: narrowest UAV band tried; ``passes``: pass
+    counts the UAV band is solved for (more than one only for band starts whose band for one
+    pass fewer reaches 100 %)."""
 
     samples: int = 1000
     lane_length_m: float = 1500.0
@@ -98,6 +103,10 @@ class PlusOptions(TeamPlanOptions):
                                    f'{self.band_starts_pct!r}')
         if self.dtheta_rad > math.pi / 4:
             bad('dtheta_rad', f'must be at most pi/4, got {self.dtheta_rad!r}')
+        if not (isinstance(self.passes, (tuple, list)) and self.passes and all(
+                isinstance(x, int) and not isinstance(x, bool) and 1 <= x <= 10
+                for x in self.passes)):
+            bad('passes', f'must list pass counts from 1 to 10, got {self.passes!r}')
 
 
 # ---------------------------------------------------------------------------------------------
