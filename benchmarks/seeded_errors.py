@@ -307,8 +307,11 @@ SEEDS = [
          one('            if sc > best[0]:', '            if False:'), T_PLUS),
     Seed('plus-closer-eta-straight', 'proposed_plus (scores)', "candidates count a closer's "
          'straight-line time, not twice it', PLUS,
-         one('out[i] |= ta + scorer.eta_factor * d + scorer.eta_extra_s <= t_end',
-             'out[i] |= ta + d + scorer.eta_extra_s <= t_end'), T_PLUS),
+         one('out[i] |= scorer.confirmable(i, ta, scorer.eta_factor * d + scorer.eta_extra_s)',
+             'out[i] |= scorer.confirmable(i, ta, d + scorer.eta_extra_s)'), T_PLUS),
+    Seed('plus-hidden-ignored', 'proposed_plus (scores)', 'a UAV find counted although the '
+         'sample walks under trees before a UGV can be there', PLUS,
+         one('            ok &= h == 0', '            ok &= h >= 0'), T_PLUS),
     Seed('plus-choice-far', 'proposed_plus (joint choice)', 'the plan chosen among the '
          'candidates more than a standard error below the best', PLUS,
          one("near = [c for c in cands if top['score'] - c['score'] <= math.sqrt(",

@@ -425,6 +425,40 @@ def test_bad_pass_counts_are_refused_with_one_line(passes):
     PlusOptions(passes=(1, 2, 3)).validate()
 
 
+@pytest.mark.parametrize('seed', range(3))
+def test_a_find_counts_only_while_the_sample_stays_in_the_open(seed):
+    """PlanScorer.confirmable against a sample-by-sample check: with hidden_breaks_track a
+    UAV find at ``ta`` counts when ``ta + eta <= t_end`` and the sample is visible at every
+    sample time from the one nearest ``ta`` to the last one before ``ta + eta``; without it,
+    the time alone decides.  Also on carried sample times (the first interval shorter)."""
+    rng = np.random.default_rng(seed)
+    for times in (np.arange(0.0, 1001.0, 10.0),
+                  np.concatenate([[3.0], np.arange(10.0, 1001.0, 10.0)])):
+        n = 400
+        vis = rng.random((n, times.size)) > 0.08
+        ev = EvalSet(times, np.zeros((n, times.size, 2)), vis)
+        idx = np.arange(n)
+        ta = rng.uniform(times[0], 900.0, n)
+        eta = rng.uniform(0.0, 200.0, n)
+        with_h = PlanScorer(ev, 1000.0, hidden_breaks_track=True).confirmable(idx, ta, eta)
+        without = PlanScorer(ev, 1000.0).confirmable(idx, ta, eta)
+        assert_array_equal(without, ta + eta <= 1000.0)
+        want = np.zeros(n, bool)
+        for i in range(n):
+            if ta[i] + eta[i] > 1000.0:
+                continue
+            k0 = int(np.argmin(np.abs(times - ta[i])))
+            k1 = max(k0, int(np.flatnonzero(times <= ta[i] + eta[i])[-1]))
+            want[i] = bool(vis[i, k0:k1 + 1].all())
+        assert_array_equal(with_h, want)
+        assert 0 < want.sum() < without.sum()  # the rule bites, and not everywhere
+    # Where every sample is visible the rule changes nothing.
+    ev = EvalSet(times, np.zeros((5, times.size, 2)), np.ones((5, times.size), bool))
+    s = PlanScorer(ev, 1000.0, hidden_breaks_track=True)
+    assert_array_equal(s.confirmable(np.arange(5), np.full(5, 100.0), np.full(5, 50.0)),
+                       np.ones(5, bool))
+
+
 def _check_found(plan, sc, curves, n=3000, seed=99):
     """Share of ``n`` independent model samples (a stream of their own) the plan finds,
     by the planner's own rule (a UAV find counts when a UGV can still confirm it)."""

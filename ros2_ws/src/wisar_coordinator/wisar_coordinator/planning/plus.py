@@ -42,7 +42,8 @@ undetected mass is when the searcher arrives) in receding-horizon form:
 * **Joint choice.**  The UAV band's start ``a`` (with its solved end) is chosen among
   ``band_starts_pct`` by the team's score on the planners' model samples: a sample counts
   when a UGV detects it, or when a UAV detects it and some UGV can still reach it by
-  ``t_end`` (joint identification).  With many strong UGVs the best band moves out and the
+  ``t_end`` (joint identification) while it stays in the open (under trees the UAV loses
+  its track).  With many strong UGVs the best band moves out and the
   UGVs take the dense middle; with few, the UAVs take it.
 
 Re-plans (clues, lost vehicles) run the same steps from the vehicles' positions on the curves
@@ -75,7 +76,8 @@ class PlusOptions(TeamPlanOptions):
     ``dtheta_rad``: bearing step within a lane; ``effort_bin_pct``: width of the percentile
     bands of the UGV allocation; ``min_band_pct``: narrowest UAV band tried; ``passes``: pass
     counts the UAV band is solved for (more than one only for band starts whose band for one
-    pass fewer reaches 100 %)."""
+    pass fewer reaches 100 %); ``hidden_breaks_track``: a UAV find counts only if the sample
+    stays visible from the air until a UGV can be there (:meth:`PlanScorer.confirmable`)."""
 
     samples: int = 1000
     lane_length_m: float = 1500.0
@@ -88,6 +90,7 @@ class PlusOptions(TeamPlanOptions):
     closers_per_uav: tuple = (1, 2, 3, 5)
     closer_window_s: float = 240.0
     passes: tuple = (1, 2)
+    hidden_breaks_track: bool = True
 
     def validate(self):
         def bad(key, problem):
@@ -428,15 +431,41 @@ class PlanScorer:
     samples' time step; UGV trajectories, slower than their vertex spacing, on the samples'
     own times.  ``weights`` ``(N,)``: each sample's weight (default 1).  A UAV's find counts
     when a UGV can get there by ``t_end`` in ``eta_factor`` times its straight-line time
-    plus ``eta_extra_s`` (the dispatch, the target's walk, the approach)."""
+    plus ``eta_extra_s`` (the dispatch, the target's walk, the approach), and, with
+    ``hidden_breaks_track``, when the sample stays visible from the air until then."""
 
     def __init__(self, ev, t_end_s: float, weights=None, eta_factor: float = 2.0,
-                 eta_extra_s: float = 60.0):
+                 eta_extra_s: float = 60.0, hidden_breaks_track: bool = False):
         self.ev = ev
         self.t_end = float(t_end_s)
         self.w = np.ones(ev.n) if weights is None else np.asarray(weights, float)
         self.eta_factor = float(eta_factor)
         self.eta_extra_s = float(eta_extra_s)
+        self.hidden_breaks_track = bool(hidden_breaks_track)
+        self._hidden = None
+        if self.hidden_breaks_track and not np.all(ev.visible):
+            self._hidden = np.cumsum(~np.asarray(ev.visible, bool), axis=1, dtype=np.int32)
+
+    def confirmable(self, idx, ta, eta_s) -> np.ndarray:
+        """``(len(idx),)`` bool: a UAV find of samples ``idx`` at ``ta`` is confirmed when a
+        UGV arriving ``eta_s`` later is still before ``t_end``; with ``hidden_breaks_track``,
+        only if the sample also stays visible from the air until then (a target under trees
+        loses the UAV's track, and most such interceptions are aborted)."""
+        ta = np.asarray(ta, float)
+        t1 = ta + np.asarray(eta_s, float)
+        ok = t1 <= self.t_end
+        if self._hidden is not None and ok.any():
+            T = self.ev.times
+            # the sample time nearest the find (where the find was seen), to the last
+            # sample time before the UGV's arrival
+            j = np.clip(np.searchsorted(T, ta, side='right') - 1, 0, T.size - 1)
+            up = np.minimum(j + 1, T.size - 1)
+            k0 = np.where(np.abs(T[up] - ta) < np.abs(ta - T[j]), up, j)
+            k1 = np.clip(np.searchsorted(T, t1, side='right') - 1, 0, T.size - 1)
+            k1 = np.maximum(k1, k0)
+            h = self._hidden[idx, k1] - np.where(k0 > 0, self._hidden[idx, k0 - 1], 0)
+            ok &= h == 0
+        return ok
 
     def uav_times(self, traj: Trajectory, radius_m: float, speed_mps: float,
                   target_speed_max_mps: float, *, compiled: bool = True) -> np.ndarray:
@@ -536,7 +565,7 @@ class PlanScorer:
                 g = tr.position_at(ta)
                 d = np.hypot(g[:, 0] - pos[:, 0], g[:, 1] - pos[:, 1]) / float(sp)
                 best = np.minimum(best, d)
-            found[i] |= ta + self.eta_factor * best + self.eta_extra_s <= self.t_end
+            found[i] |= self.confirmable(i, ta, self.eta_factor * best + self.eta_extra_s)
         return found
 
     def _interval_of(self, t):
@@ -815,7 +844,7 @@ def _closer_confirms(scorer, cand, closing_s, window_s, ugv_speed):
         g = uav_centroid(sim.trajectory, window_s)(ta)
         pos = scorer._sample_at(i, ta)
         d = np.hypot(*(g - pos).T) / float(ugv_speed)
-        out[i] |= ta + scorer.eta_factor * d + scorer.eta_extra_s <= t_end
+        out[i] |= scorer.confirmable(i, ta, scorer.eta_factor * d + scorer.eta_extra_s)
     return out
 
 
@@ -921,7 +950,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     info['samples'] = 'fresh' if ev is None else 'carried'
     if ev is None:
         ev = eval_set(scenario, curves, terrain, s)
-    scorer = PlanScorer(ev, t_end)
+    scorer = PlanScorer(ev, t_end, hidden_breaks_track=o.hidden_breaks_track)
     info['timings_s']['samples'] = time.perf_counter() - clock
     uavs = [(v.name, float(v.speed_mps), float(v.radius_m)) for v in s.uavs]
     ugvs = [UgvSpec(v.name, float(v.speed_mps), float(v.radius_m), s.positions[v.name])
