@@ -184,10 +184,10 @@ def test_unreachable_range_fails_with_message(circles):
 def test_recorded_paths_with_repeated_times_still_make_a_trajectory():
     # A sweep standing on a curve that no longer grows (past the end of the curve table, as
     # after a clue late in the search) records zero-length steps that repeat a time.
-    from wisar_coordinator.planning.uav_range import _strictly_timed
+    from wisar_coordinator.planning.uav_range import strictly_timed
     from wisar_msgs_py.types import Trajectory
     rows = np.array([[10.0, 0, 0], [11.0, 1, 0], [11.0, 1, 0], [10.5, 9, 9], [12.0, 2, 0]])
-    kept = _strictly_timed(rows)
+    kept = strictly_timed(rows)
     np.testing.assert_array_equal(kept[:, 0], [10.0, 11.0, 12.0])
     np.testing.assert_allclose(Trajectory(kept[:, 0], kept[:, 1:3]).position_at(11.5), [1.5, 0])
 

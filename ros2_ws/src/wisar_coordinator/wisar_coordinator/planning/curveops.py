@@ -260,8 +260,12 @@ class CurveOps:
         ``r(t0 + dt) = rc + g dt`` inside one time cell, so eq. 11 is there the quadratic
         ``(v^2 - g^2) dt^2 - 2 g (rc - q) dt - d0^2 = 0`` (``q``: projection of the start on
         the bearing, ``d0``: distance to the destination at ``t0``), whose positive root is
-        taken; when it falls past the cell the next cell is tried.  ``speed`` must exceed the
-        curve growth rate (:attr:`growth_max_mps`), which makes the root unique.
+        taken; when it falls past the cell the next cell is tried.  When ``speed`` exceeds the
+        curve growth rate (:attr:`growth_max_mps`: the UAVs) the root is unique.  A slower
+        vehicle (a UGV behind a fast walker's curves) is met only by a curve that grows
+        towards it: a cell counts only where its root is real, not negative and inside the
+        cell (the smaller one: the first meeting); past the table's last time the curves
+        stand still, so every destination is reached in the end.
         Returns ``dt`` (s), shape of the lanes, and with ``return_radius`` also the radius
         of the destination at ``t0 + dt``.
         """
@@ -307,8 +311,9 @@ class CurveOps:
             d0sq = np.maximum(rc * rc - 2.0 * rc * qq + rrt, 0.0)
             A = v2t - gr * gr
             Bh = gr * (rc - qq)
-            dt = (Bh + np.sqrt(Bh * Bh + A * d0sq)) / A
-            ok = tt0 + dt <= t_hi + 1e-9
+            with np.errstate(invalid='ignore', divide='ignore'):
+                dt = (Bh + np.sqrt(Bh * Bh + A * d0sq)) / A
+            ok = (tt0 + dt <= t_hi + 1e-9) & (dt >= 0.0) & (tt0 + dt >= t_lo - 1e-9)
             out[todo[ok]] = dt[ok]
             rad[todo[ok]] = (rc + gr * dt)[ok]
             todo = todo[~ok]

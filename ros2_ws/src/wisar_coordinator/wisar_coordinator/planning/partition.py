@@ -51,7 +51,7 @@ from wisar_msgs_py.types import Trajectory
 
 from .assignment import ENUMERATE_MAX, bottleneck_assignment, bottleneck_columns
 from .uav_range import (EffortMap, LaneSpec, estimate_C, simulate_lanes, skip_bands,
-                        transit)
+                        strictly_timed, transit)
 
 
 @dataclass
@@ -236,6 +236,7 @@ class _Sweeps:
             t_r = items[m][3]
             if t_r > self.t0 + 1e-9:
                 parts.append(Trajectory([self.t0], [self.classes[c].start]))
+            path = strictly_timed(path)
             parts.append(Trajectory(path[:, 0], path[:, 1:3]))
             tr = Trajectory.concatenate(parts)
             trajs.append(tr)

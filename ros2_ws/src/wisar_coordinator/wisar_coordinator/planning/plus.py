@@ -64,6 +64,7 @@ from wisar_msgs_py.types import Trajectory
 from .curveops import TWO_PI, ops_for
 from .evaluate import ModelSamples, carried_samples
 from .team import TeamPlan, TeamPlanOptions, eval_set, fit_window, setup
+from .uav_range import strictly_timed, sweep_start
 
 
 @dataclass
@@ -258,7 +259,7 @@ def _serpentine_inputs(ops, specs, dtheta_rad):
 def _serpentine_results(paths, t_first, progress_end, s_idx, nsec, lanes):
     out = []
     for i, path in enumerate(paths):
-        pth = _strictly_timed(path)
+        pth = strictly_timed(path, tol=1e-6)
         pr = float(progress_end[i]) if np.isfinite(progress_end[i]) else float(
             s_idx[i] / nsec[i])
         out.append(SerpentineResult(Trajectory(pth[:, 0], pth[:, 1:3]), float(t_first[i]),
@@ -409,14 +410,6 @@ def simulate_serpentines_reference(curves, specs, *, dtheta_rad: float = TWO_PI 
     counts = np.bincount(rows_i, minlength=L)
     paths = np.split(rows[order], np.cumsum(counts)[:-1])
     return _serpentine_results(paths, t_first, progress_end, s_idx, nsec, lanes)
-
-
-def _strictly_timed(rows):
-    rows = np.asarray(rows)
-    if rows.shape[0] < 2:
-        return rows
-    keep = np.concatenate([[True], np.diff(rows[:, 0]) > 1e-6])
-    return rows[keep]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -917,11 +910,14 @@ def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max
 def _band_ends(curves, a, t0, t_end, t_mid, sweep_m2_s, etas, min_band):
     """UAV band ends ``b`` for start ``a`` at the sweep efficiencies ``etas``: the band's
     area at ``t_mid`` equals what the team sweeps, ``eta * S * t_mid^2 (1/t0 - 1/t_end)``
-    (the area of every band grows like ``t^2``)."""
+    (the area of every band grows like ``t^2``).  A search that starts when the person is
+    lost (``t0 = 0``: everyone is still at the LKP) is counted from a thousandth of its
+    window, where that sum is already more than any band: the whole distribution."""
     edges = np.arange(a, 100.0 + 1e-9, 0.5)
     if edges[-1] < 100.0:
         edges = np.append(edges, 100.0)
     cum = np.concatenate([[0.0], np.cumsum(band_areas(curves, t_mid, edges))])
+    t0 = max(float(t0), 1e-3 * float(t_end))
     need = np.asarray(etas, float) * sweep_m2_s * t_mid ** 2 * (1.0 / t0 - 1.0 / t_end)
     b = np.interp(need, cum, edges, right=100.0)
     return np.clip(b, a + min_band, 100.0)
@@ -996,6 +992,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     cands = []
     if uavs:
         sweep = sum(2.0 * r * v / o.lane_spacing for _, v, r in uavs)
+        t_uav = sweep_start(curves, t0, t_end, max(r for _, _, r in uavs))
         spd = {name: v for name, v, _ in uavs}
         rad = {name: r for name, _, r in uavs}
         groups = {}
@@ -1006,7 +1003,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
             for a, b, P in bands:
                 for name, v, r in uavs:
                     sec, prog = groups[a, P][name]
-                    specs.append(SerpentineSpec(s.positions[name], t0, t_end, v, r, (a, b),
+                    specs.append(SerpentineSpec(s.positions[name], t_uav, t_end, v, r, (a, b),
                                                 sec, prog, o.lane_spacing))
                     owner.append((a, b, P, name))
             by = {}
@@ -1038,7 +1035,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                 bs = sorted(set(round(float(b), 2) for b in bs if b > a))
                 rho = float(curves.mean_radius(t_mid, 0.5 * (a + bs[-1])))
                 n_sec = max(len(uavs), int(round(TWO_PI * rho / o.lane_length_m)))
-                groups[a, P] = uav_groups(curves, uavs, s.positions, t0, a, n_sec)
+                groups[a, P] = uav_groups(curves, uavs, s.positions, t_uav, a, n_sec)
                 first += [(a, b, P) for b in bs]
             flown = fly(first)
             more = []

@@ -172,9 +172,12 @@ def _intercept(flat, times, pcts, nb, dth, p_step, lkp0, lkp1, theta1, p1, x0, y
         d0sq = max(rc * rc - 2.0 * rc * q + rr, 0.0)
         A = v2 - gr * gr
         Bh = gr * (rc - q)
-        dt = (Bh + math.sqrt(Bh * Bh + A * d0sq)) / A
-        if t0 + dt <= t_hi + 1e-9:
-            return dt, rc + gr * dt
+        disc = Bh * Bh + A * d0sq
+        if A != 0.0 and disc >= 0.0:
+            dt = (Bh + math.sqrt(disc)) / A
+            t_lo = times[lo_i] if interior else -np.inf
+            if dt >= 0.0 and t0 + dt <= t_hi + 1e-9 and t0 + dt >= t_lo - 1e-9:
+                return dt, rc + gr * dt
         cell += 1
     return np.nan, np.nan
 

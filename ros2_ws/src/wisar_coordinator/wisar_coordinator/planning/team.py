@@ -173,7 +173,7 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
     from .assignment import bottleneck_assignment
     from .ugv import (ApproachGrids, UgvCurveOptions, UgvSpec, assign_slots, counts_for,
                       plan_ugv_curves, select_curves)
-    from .uav_range import UavRangeOptions, plan_uav_ranges, transit
+    from .uav_range import UavRangeOptions, plan_uav_ranges, sweep_start, transit
 
     s = setup(scenario, curves, method='proposed', t_start_s=t_start_s, positions=positions,
               vehicles=vehicles, rng=rng, options=options)
@@ -241,12 +241,13 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
     skip = sorted(set(ugv_curve.values()))
     ugv_r = max([u.radius_m for u in ugvs], default=0.0)
     if s.uavs:
+        t_uav = sweep_start(curves, s.t0, s.t_end, max(v.radius_m for v in s.uavs))
         if fixed_ranges:
             ranges = [tuple(map(float, r)) for r in team.uav_ranges_pct]
             cost = np.empty((len(s.uavs), len(ranges)))
             for i, v in enumerate(s.uavs):
                 for j, (a, _) in enumerate(ranges):
-                    dt, _, _ = transit(curves, s.positions[v.name], s.t0, a, v.speed_mps)
+                    dt, _, _ = transit(curves, s.positions[v.name], t_uav, a, v.speed_mps)
                     cost[i, j] = dt
             asg = bottleneck_assignment(cost)
             for i, j in asg.mapping().items():
@@ -263,7 +264,7 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
                 base = (k >= 0).any(axis=1)
             part = optimise_partition(
                 curves, [(v.name, v.speed_mps, v.radius_m, s.positions[v.name]) for v in s.uavs],
-                s.t0, s.t_end, ev, already_detected=base, skip_curves_pct=skip,
+                t_uav, s.t_end, ev, already_detected=base, skip_curves_pct=skip,
                 skip_halfwidth_m=(o.skip_halfwidth_m if o.skip_halfwidth_m is not None
                                   else max(v.radius_m for v in s.uavs) + ugv_r),
                 target_speed_max_mps=vt_max, options=o.partition) if len(s.uavs) > 1 else None
@@ -283,7 +284,7 @@ def plan_proposed(scenario, curves, terrain, *, t_start_s=None, positions=None, 
         for v in s.uavs:
             a, b = uav_ranges[v.name]
             half = o.skip_halfwidth_m if o.skip_halfwidth_m is not None else v.radius_m + ugv_r
-            problems.append((s.positions[v.name], s.t0, UavRangeOptions(
+            problems.append((s.positions[v.name], t_uav, UavRangeOptions(
                 speed_mps=v.speed_mps, radius_m=v.radius_m, t_end_s=s.t_end, p_start_pct=a,
                 p_end_pct=b, skip_curves_pct=tuple(skip), skip_halfwidth_m=half,
                 target_speed_max_mps=vt_max, dtheta_rad=o.uav_dtheta_rad,

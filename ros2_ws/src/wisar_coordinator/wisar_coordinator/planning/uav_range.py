@@ -493,6 +493,31 @@ def simulate_lanes_reference(curves, lanes: LaneSpec, *, dtheta: float, t_limit,
 # ---------------------------------------------------------------------------------------------
 # Transit to the start curve and the C estimate.
 
+def sweep_start(curves, t_start_s: float, t_end_s: float, radius_m: float) -> float:
+    """When the UAV sweeps of a search from ``t_start_s`` are planned from: ``t_start_s``,
+    unless the search starts the moment the person is lost, while the outermost (100 %)
+    curve is still within ``radius_m`` of the LKP.  Then every possible position is in sight
+    of the LKP, and a sweep planned on curves that have not yet left it would run through its
+    whole band without moving; it is planned from the first time the outermost curve reaches
+    ``radius_m`` (linear between the table's times), and the UAVs wait at their starts."""
+    t0, t_end = float(t_start_s), float(t_end_s)
+    th = np.asarray(curves.bearings_rad, float)
+
+    def reach(t):
+        return float(np.max(curves.radius(th, float(t), 100.0)))
+
+    if reach(t0) >= radius_m:
+        return t0
+    ts = np.asarray(curves.times_s, float)
+    ts = np.concatenate([[t0], ts[(ts > t0) & (ts < t_end)], [t_end]])
+    r = np.array([reach(t) for t in ts])
+    k = int(np.argmax(r >= radius_m))
+    if r[k] < radius_m:
+        return t_end
+    w = (radius_m - r[k - 1]) / max(r[k] - r[k - 1], 1e-12)
+    return float(ts[k - 1] + w * (ts[k] - ts[k - 1]))
+
+
 def transit(curves, start_xy, t_start_s, p_pct, speed_mps, n_bearings: int = 180):
     """Fastest interception of the ``p_pct`` curve from ``start_xy`` at ``t_start_s``:
     returns ``(dt_s, theta_rad, (x, y))``.  Eq. 11 is solved for every bearing of a grid of
@@ -763,16 +788,18 @@ def _lanes(items) -> LaneSpec:
     return LaneSpec(**arr, emap=EffortMap(bands))
 
 
-def _strictly_timed(rows):
+def strictly_timed(rows, tol: float = 1e-9):
     """The rows of a recorded path ``(n, >= 3)`` whose time (column 0) is later than every
-    earlier row's: zero-length steps (a sweep that stands on a curve which no longer grows,
-    past the end of the curve table) would otherwise repeat a time."""
+    earlier row's by more than ``tol``: zero-length steps (a sweep that stands on a curve
+    which no longer grows, past the end of the curve table, or on curves that have not left
+    the LKP yet, in a search that starts when the person is lost) would otherwise repeat a
+    time."""
     rows = np.asarray(rows)
     if rows.shape[0] < 2:
         return rows
     t = rows[:, 0]
     prev_max = np.maximum.accumulate(np.concatenate([[-np.inf], t[:-1]]))
-    return rows[t > prev_max + 1e-9]
+    return rows[t > prev_max + tol]
 
 
 def _result(pr: _Problem, ok: bool, msg: str, C: float, ride_until=None, curves=None,
@@ -790,7 +817,7 @@ def _result(pr: _Problem, ok: bool, msg: str, C: float, ride_until=None, curves=
         res = simulate_lanes(curves, lanes, dtheta=o.dtheta_rad, t_limit=ride_until,
                              constraint=False, record=True, step_solver=o.step_solver,
                              max_steps=o.max_steps)
-        full = _strictly_timed(res['path'][0])
+        full = strictly_timed(res['path'][0])
         ride = full[1:][full[1:, 0] < ride_until - 1e-9]
         end_xy = Trajectory(full[:, 0], full[:, 1:3]).position_at(ride_until)
         end_th = float(np.interp(ride_until, full[:, 0], full[:, 3]))
@@ -805,7 +832,7 @@ def _result(pr: _Problem, ok: bool, msg: str, C: float, ride_until=None, curves=
         t_fin = float(pr.cache[C][0])
         if not math.isfinite(t_fin):  # stopped at t_end within tolerance of P_end
             t_fin = float(pr.options.t_end_s)
-    path = _strictly_timed(path)
+    path = strictly_timed(path)
     ts, xy = path[:, 0], path[:, 1:3]
     parts = []
     if pr.t_r > pr.t0 + 1e-9:
