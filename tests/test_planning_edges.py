@@ -124,3 +124,18 @@ def test_ugvs_slower_than_the_walkers(curves, method):
     sc = _scenario(method, 3600.0, 4200.0, ugv_speed=0.5)
     plan = plan_team(sc, curves, Terrain.flat(16000, 40), options=FAST.get(method))
     _check(plan, 3600.0, 4200.0, 0.5)
+
+
+@pytest.mark.parametrize('method', ['proposed', 'proposed_plus'])
+def test_a_uav_slower_than_the_curves_is_held_and_named(curves, method):
+    sc = _scenario(method, 3600.0, 4500.0)
+    uavs = (dataclasses.replace(sc.team.uavs[0], speed_mps=1.0), sc.team.uavs[1])
+    sc = dataclasses.replace(sc, team=dataclasses.replace(sc.team, uavs=uavs))
+    plan = plan_team(sc, curves, Terrain.flat(16000, 40), options=FAST.get(method))
+    assert not plan.success
+    assert 'uav_1' in plan.message and 'growth rate' in plan.message
+    assert 'uav_2' not in plan.message
+    held = plan.trajectories['uav_1']
+    assert held.t_start == 3600.0 and held.t_end == 4500.0
+    assert np.allclose(held.xy, 0.0)
+    assert plan.trajectories['uav_2'].length_m() > 0.5 * 50.0 * 900.0

@@ -949,6 +949,11 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     scorer = PlanScorer(ev, t_end, hidden_breaks_track=o.hidden_breaks_track)
     info['timings_s']['samples'] = time.perf_counter() - clock
     uavs = [(v.name, float(v.speed_mps), float(v.radius_m)) for v in s.uavs]
+    # A UAV no faster than the curves grow cannot follow them (eq. 11): it is held at its
+    # start and the plan fails with a message naming it, as the paper's method does.
+    slow = {n: f'speed_mps {v:g} does not exceed the curves\' growth rate '
+               f'{ops.growth_max_mps:.3g} m/s' for n, v, _ in uavs if v <= ops.growth_max_mps}
+    uavs = [u for u in uavs if u[0] not in slow]
     ugvs = [UgvSpec(v.name, float(v.speed_mps), float(v.radius_m), s.positions[v.name])
             for v in s.ugvs]
     # Percentile of every sample at mid-search, for the UGV allocation.
@@ -1130,7 +1135,10 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
 
     # ---- the final plan: the chosen sweeps; the UGVs' rides by the UGV planner
     t3 = time.perf_counter()
-    trajectories, ugv_curve, ok, failed = {}, {}, True, []
+    trajectories, ugv_curve, ok, failed = {}, {}, not slow, sorted(slow)
+    info['messages'].update(slow)
+    for name in slow:
+        trajectories[name] = Trajectory([t0, t_end], [s.positions[name]] * 2)
     for name, sim in best['sims'].items():
         trajectories[name] = fit_window(sim.trajectory, t0, t_end)
     if ugvs:
