@@ -139,3 +139,41 @@ def test_a_uav_slower_than_the_curves_is_held_and_named(curves, method):
     assert held.t_start == 3600.0 and held.t_end == 4500.0
     assert np.allclose(held.xy, 0.0)
     assert plan.trajectories['uav_2'].length_m() > 0.5 * 50.0 * 900.0
+
+
+def test_a_ugv_starting_inside_an_obstacle_is_refused_with_one_line(tmp_path, capsys):
+    import copy
+
+    import yaml
+    from planning_fixtures import SMALL_SCENARIO
+    from wisar_coordinator import plan_cli
+    from wisar_coordinator.context import MissionContext
+    from wisar_msgs_py.scenario import load_scenario as load
+    from wisar_msgs_py.terrain import TerrainError, terrain_from_spec
+    from wisar_sim import compare
+
+    doc = copy.deepcopy(SMALL_SCENARIO)
+    doc['terrain'] = {'kind': 'generated', 'seed': 5, 'size_m': 12000, 'resolution_m': 40,
+                      'relief_m': 40, 'relief_scale_m': 1500, 'tree_fraction': 0.0,
+                      'tree_scale_m': 250, 'obstacle_count': 6, 'obstacle_radius_m': 200}
+    path = tmp_path / 'walled.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    sc = load(str(path))
+    ter = terrain_from_spec(sc.terrain, sc.seed, centre_xy=sc.lkp)
+    iy, ix = np.argwhere(ter.obstacles)[0]
+    xs, ys = ter.cell_centres()
+    inside = [float(xs[ix]), float(ys[iy])]
+    ugvs = doc['team']['ugvs']
+    ugvs['vehicles'] = [{'start': [0.0, 0.0]}, {'start': inside}]
+    ugvs.pop('count', None)
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(TerrainError, match=r'^team\.ugvs: ugv_2 starts at .*inside an obstacle'):
+        MissionContext.from_scenario(load(str(path)))
+    capsys.readouterr()
+    assert plan_cli.main(['--scenario', str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'team.ugvs: ugv_2' in err[0], err
+    assert compare.main(['--scenario', str(path), '--targets', '2', '--out',
+                         str(tmp_path / 'out'), '--no-progress']) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'team.ugvs: ugv_2' in err[0], err

@@ -60,6 +60,8 @@ class MissionContext:
             from wisar_msgs_py.terrain import terrain_from_spec
             terrain = terrain_from_spec(scenario.terrain, scenario.seed,
                                         centre_xy=scenario.lkp)
+        from wisar_msgs_py.terrain import check_ground_starts
+        check_ground_starts(terrain, scenario)
         if curves is None:
             from wisar_coordinator.isoprob import curves_for_scenario
             curves = curves_for_scenario(scenario, terrain=terrain)

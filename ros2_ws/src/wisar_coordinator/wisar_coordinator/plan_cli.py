@@ -76,13 +76,14 @@ def main(argv=None) -> int:
         return _fail(f'--plot: must name a .png file, got {args.plot!r}')
     import numpy as np
 
-    from wisar_msgs_py.terrain import TerrainError, terrain_from_spec
+    from wisar_msgs_py.terrain import TerrainError, check_ground_starts, terrain_from_spec
 
     from .isoprob import curves_for_scenario
     from .planning import plan_team
 
     try:
         terrain = terrain_from_spec(sc.terrain, sc.seed, centre_xy=sc.lkp)
+        check_ground_starts(terrain, sc)
     except TerrainError as exc:
         return _fail(str(exc))
     curves = curves_for_scenario(sc, terrain=terrain)

@@ -374,6 +374,22 @@ def generate_terrain(spec, rng: np.random.Generator, centre_xy=(0.0, 0.0)) -> Te
     return Terrain(origin, res, relief, trees, obstacles)
 
 
+def check_ground_starts(terrain: Terrain, scenario) -> None:
+    """Refuse, with one line naming the fleet and the vehicle, a UGV whose start is inside an
+    obstacle of ``terrain`` (a generated terrain keeps only the LKP's surroundings clear):
+    it could never move."""
+    ugvs = tuple(scenario.team.ugvs)
+    if not ugvs:
+        return
+    xy = np.array([v.start for v in ugvs], float).reshape(-1, 2)
+    bad = np.flatnonzero(~np.asarray(terrain.traversable(xy), bool))
+    if bad.size:
+        v = ugvs[int(bad[0])]
+        raise TerrainError(f'team.ugvs: {v.name} starts at ({v.start[0]:.1f}, '
+                           f'{v.start[1]:.1f}), inside an obstacle of the terrain; move its '
+                           f'start to open ground')
+
+
 def terrain_from_spec(spec, seed: int, centre_xy=(0.0, 0.0)) -> Terrain:
     """Build the terrain a scenario describes (``spec``: a ``TerrainSpec``).
 

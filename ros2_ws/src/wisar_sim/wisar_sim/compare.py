@@ -146,7 +146,12 @@ def open_pool_from_args(args, prog: str = PROG):
 
 
 def failure_line(exc: BaseException) -> str | None:
-    """One line for a run that the cluster gave up on (a task that killed its workers)."""
+    """One line for a run that the cluster gave up on (a task that killed its workers), or
+    whose team the terrain refuses (a UGV starting inside an obstacle)."""
+    from wisar_msgs_py.terrain import TerrainError
+
+    if isinstance(exc, TerrainError):
+        return str(exc).splitlines()[0]
     if type(exc).__name__ == 'KilledWorker':
         n = getattr(exc, 'allowed_failures', None)
         tries = f'{n + 1} workers' if isinstance(n, int) else 'the workers'

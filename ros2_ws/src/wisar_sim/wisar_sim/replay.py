@@ -489,8 +489,13 @@ def main(argv=None) -> int:
         print(f'{PROG}: {exc}', file=sys.stderr)
         return 2
     if args.bag is None:
-        s = replay(sc, out, seed=args.seed, method=method, gif=not args.no_gif,
-                   gif_frames=args.gif_frames)
+        from wisar_msgs_py.terrain import TerrainError
+        try:
+            s = replay(sc, out, seed=args.seed, method=method, gif=not args.no_gif,
+                       gif_frames=args.gif_frames)
+        except TerrainError as exc:  # the team on its terrain (check_ground_starts)
+            print(f'{PROG}: {str(exc).splitlines()[0]}', file=sys.stderr)
+            return 2
     if s['found']:
         print(f"found at {s['found_time_s']:.0f} s by {s['found_by']['ugv']} ({s['how']}"
               + (f", {s['intercept_s']:.0f} s after the UAV detection" if s['intercept_s']
