@@ -11,7 +11,7 @@ lasting 300-3600 s; flat or generated terrain (trees, obstacles, relief); someti
 false targets.  For each method it plans the team and flies ``--targets`` missions, and prints
 one line per scenario and method: ``ok`` with the plan's success and the missions' finds,
 ``refused`` when the scenario is refused with its one-line message (a UGV whose random start
-is inside an obstacle), or ``ERROR`` with the exception.  The exit status is 1 when any pair raised.  The planners' edge
+is inside an obstacle of the generated terrain), or ``ERROR`` with the exception.  The exit status is 1 when any pair raised.  The planners' edge
 cases in docs/planners.md ("Deviations from the paper") were found this way.
 """
 
@@ -67,7 +67,9 @@ def scenario(i: int) -> dict:
                          'tree_fraction': rnd.choice([0.0, 0.2, 0.5]), 'tree_scale_m': 250,
                          'obstacle_count': rnd.choice([0, 4]), 'obstacle_radius_m': 150}
     if rnd.random() < 0.3:
-        sc['clues'] = [{'t_s': t0 + dur // 3, 'position': [300.0, -200.0], 'age_s': 300}]
+        t_clue = t0 + dur // 3
+        sc['clues'] = [{'t_s': t_clue, 'position': [300.0, -200.0],
+                        'age_s': min(300, t_clue)}]
     return sc
 
 
@@ -79,6 +81,7 @@ def _summary(sc: dict) -> str:
 
 
 def main(argv=None) -> int:
+    from wisar_msgs_py.scenario import ScenarioError
     from wisar_msgs_py.terrain import TerrainError
     from wisar_sim import tasks
     from wisar_sim.engine import run_mission
@@ -109,7 +112,7 @@ def main(argv=None) -> int:
                 print(f'{i:4d} {method:14s} ok    plan {"ok" if plan.success else "failed"}'
                       f'  found {sum(found)}/{len(found)}  {time.process_time() - t:5.1f} s'
                       f'  ({_summary(sc)})', flush=True)
-            except TerrainError as e:  # a UGV placed inside a generated obstacle
+            except (TerrainError, ScenarioError) as e:  # refused with one line
                 refused += 1
                 print(f'{i:4d} {method:14s} refused {str(e).splitlines()[0]}'
                       f'  ({_summary(sc)})', flush=True)
@@ -118,8 +121,8 @@ def main(argv=None) -> int:
                 print(f'{i:4d} {method:14s} ERROR {type(e).__name__}: {str(e)[:200]}'
                       f'  ({_summary(sc)}; {path})', flush=True)
                 traceback.print_exc(file=sys.stderr)
-    print(f'{pairs} scenario-method pairs, {raised} raised, {refused} refused (a UGV inside an '
-          f'obstacle); scenarios in {folder}')
+    print(f'{pairs} scenario-method pairs, {raised} raised, {refused} refused with one line; '
+          f'scenarios in {folder}')
     return 1 if raised else 0
 
 

@@ -313,6 +313,77 @@ def test_am2_replan_does_not_search_again_what_was_cleared():
     assert new_kept > new_fresh
 
 
+def test_swept_since_is_the_first_sweep_of_a_dense_check():
+    from types import SimpleNamespace
+
+    from engine_fixtures import small_scenario
+    from wisar_coordinator.planning.am2 import swept_since
+    from wisar_msgs_py.types import Trajectory
+
+    sc = small_scenario(uavs=1, ugvs=1, method='am2')
+    rng = np.random.default_rng(11)
+    ts = np.arange(0.0, 301.0, 10.0)
+    # A UAV flying east at 50 m/s, a UGV standing still, particles wandering nearby.
+    prev = SimpleNamespace(t_start_s=0.0, trajectories={
+        'uav_1': Trajectory([0.0, 300.0], [[-7500.0, 0.0], [7500.0, 0.0]]),
+        'ugv_1': Trajectory([0.0, 300.0], [[300.0, 200.0], [300.0, 200.0]])})
+    start = rng.uniform([-6000.0, -120.0], [6000.0, 260.0], (400, 2))
+    vel = rng.normal(0.0, 1.5, (400, 2))
+    parts = start[:, None] + vel[:, None] * ts[None, :, None]
+    got = swept_since(sc, prev, ts, parts, None)
+    # Dense check: 0.05 s samples of every interval (both move linearly within it).
+    fine = np.arange(0.0, 300.0 + 1e-9, 0.05)
+    px = np.stack([np.interp(fine, ts, parts[i, :, 0]) for i in range(400)])
+    py = np.stack([np.interp(fine, ts, parts[i, :, 1]) for i in range(400)])
+    want = np.full(400, np.inf)
+    for name, r in (('uav_1', 30.0), ('ugv_1', 5.0)):
+        v = prev.trajectories[name].position_at(fine)
+        inside = np.hypot(px - v[:, 0], py - v[:, 1]) <= r
+        first = np.where(inside.any(axis=1), fine[inside.argmax(axis=1)], np.inf)
+        want = np.minimum(want, first)
+    hit = np.isfinite(want)
+    assert 30 < hit.sum() < 370
+    assert_array_equal(np.isfinite(got), hit)
+    # Reported at the end of the interval of the first contact.
+    k = np.ceil(want[hit] / 10.0 - 1e-9) * 10.0
+    assert_allclose(got[hit], np.maximum(k, 10.0))
+
+
+def test_am2_clue_replan_starts_without_what_the_team_swept_since_the_clue():
+    from engine_fixtures import context, small_scenario
+    from wisar_coordinator.motion import simulate_paths
+    from wisar_coordinator.planning import plan_team
+
+    base = context(small_scenario(uavs=2, ugvs=2, method='am2', start_s=3600, end_s=5400))
+    plan = base.team_plan('am2')
+    t_clue, age = 4200.0, 300.0
+    spot = [float(c) for c in plan.trajectories['uav_1'].position_at(t_clue - 150.0)]
+    ctx = context(small_scenario(uavs=2, ugvs=2, method='am2', start_s=3600, end_s=5400,
+                                 clues=[{'t_s': t_clue, 'position': spot, 'age_s': age}]))
+    curves = ctx.curves_at(1)
+    names = list(plan.trajectories)
+    pos = {n: tuple(plan.trajectories[n].position_at(t_clue)) for n in names}
+    kw = dict(method='am2', t_start_s=t_clue, positions=pos, vehicles=names,
+              rng=ctx.plan_rng('am2'))
+    fresh = plan_team(ctx.scenario, curves, ctx.terrain, **kw)
+    after = plan_team(ctx.scenario, curves, ctx.terrain, previous=plan, **kw)
+    assert fresh.info['belief_mass_start'] == 1.0 and not after.info['belief_kept']
+    # Independent estimate: other walkers from the clue, checked against the plan's vehicles
+    # at 0.2 s samples over the clue's age (a UAV moves 10 m between them, 30 m wide).
+    rng = np.random.default_rng(5)
+    fine = np.arange(t_clue - age, t_clue + 1e-9, 0.2)
+    walk = simulate_paths(ctx.scenario.target.model, None, 3000, fine - (t_clue - age), rng,
+                          start_xy=tuple(spot), lkp=tuple(spot)).astype(np.float32)
+    spec = {v.name: v for v in ctx.vehicles}
+    swept = np.zeros(3000, bool)
+    for n in names:
+        v = plan.trajectories[n].position_at(fine).astype(np.float32)
+        swept |= (np.hypot(walk[..., 0] - v[:, 0], walk[..., 1] - v[:, 1])
+                  <= spec[n].radius_m).any(axis=1)
+    assert swept.mean() > 0.1
+    assert after.info["belief_mass_start"] == pytest.approx(1.0 - swept.mean(), abs=0.03)
+
+
 # ---------------------------------------------------------------------------------------------
 # numba's cache folder
 

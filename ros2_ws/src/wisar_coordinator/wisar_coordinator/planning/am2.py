@@ -29,7 +29,10 @@ Following the paper's modifications for a mobile target:
   re-plan time, and decides on the same grid from there (its first decision at the re-plan
   time, with the particles' positions interpolated there).  What was searched stays
   searched: the team does not search again the mass it already cleared.  After a clue the
-  model restarts at the clue (new curves), and so does the belief.
+  model restarts at the clue (new curves), and so does the belief: fresh particles leave the
+  clue's position at its time (the clue's time less its age), and those that the replaced
+  plan's vehicles swept between then and the re-plan (:func:`swept_since`, the planned
+  trajectories: what the coordinator knows of where its vehicles went) start with no weight.
 """
 
 from __future__ import annotations
@@ -111,6 +114,32 @@ def previous_belief(previous, curves, t0: float, options: 'Am2Options'):
     return b
 
 
+def swept_since(scenario, previous, times_s, particles, terrain) -> np.ndarray:
+    """``(P,)`` the first of ``times_s`` (increasing, ``T``) at which a vehicle of
+    ``previous`` (a team plan) swept each of ``particles`` ``(P, T, 2)`` (positions at those
+    times), ``inf`` where none did: the swept-disk test of the detection check over each
+    interval, UAVs only where the particle is visible from the air.  Vehicles of the plan
+    that are not in the scenario's team are left out."""
+    specs = {v.name: v for v in tuple(scenario.team.uavs) + tuple(scenario.team.ugvs)}
+    names = [n for n in sorted(getattr(previous, 'trajectories', {}) or {}) if n in specs]
+    out = np.full(particles.shape[0], np.inf)
+    ts = np.asarray(times_s, float)
+    if not names or ts.size < 2:
+        return out
+    vxy = np.stack([previous.trajectories[n].position_at(ts) for n in names])
+    radii = np.array([float(specs[n].radius_m) for n in names])
+    is_uav = np.array([specs[n].kind == 'uav' for n in names])
+    vis = None
+    if terrain is not None and terrain.has_trees:
+        vis = np.asarray(terrain.visible_from_air(particles), bool)
+    steps, _ = first_contacts(vxy, particles, radii, target_visible=vis,
+                              visibility_applies=is_uav if vis is not None else None)
+    k = np.where(steps >= 0, steps, np.iinfo(np.int64).max).min(axis=1)
+    hit = k < np.iinfo(np.int64).max
+    out[hit] = ts[np.minimum(k[hit] + 1, ts.size - 1)]
+    return out
+
+
 def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,
              rng=None, options=None, previous=None) -> TeamPlan:
     """AM-2 (see the module docstring); ``previous``: the plan this one replaces, whose
@@ -139,12 +168,25 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         # Particle paths at the decision times and at the middle of each look-ahead horizon.
         ext = np.arange(t0, t_end + H + dt, dt)
         c0 = float(curves.times_s[0])
-        part = simulate_paths(scenario.target.model, terrain, o.particles, ext - c0, s.rng,
+        # A fresh model after a clue starts before the re-plan: the particles walk from the
+        # clue's time, and those the replaced plan's vehicles swept on the way to now start
+        # with no weight.
+        hist = np.zeros(0)
+        if previous is not None and getattr(previous, 'trajectories', None):
+            t_from = max(c0, float(getattr(previous, 't_start_s', t0)))
+            hist = np.arange(t_from, t0 - 1e-9, dt)
+        part = simulate_paths(scenario.target.model, terrain, o.particles,
+                              np.concatenate([hist, ext]) - c0, s.rng,
                               start_xy=tuple(curves.lkp), lkp=tuple(curves.lkp))  # (P, T, 2)
+        if hist.size:
+            swept = swept_since(scenario, previous, np.append(hist, t0),
+                                part[:, :hist.size + 1], terrain)  # inf or <= t0
+            part = part[:, hist.size:]
+        else:
+            swept = np.full(o.particles, np.inf)
         visible = (np.ones(part.shape[:2], bool) if terrain is None
                    else np.asarray(terrain.visible_from_air(part), bool))
-        w = np.ones(o.particles)
-        swept = np.full(o.particles, np.inf)
+        w = (swept > t0).astype(float)
     n_dec = times.size - 1
     mass0 = float(w.mean())
     # Grid covering every particle over the window.
