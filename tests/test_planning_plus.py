@@ -358,13 +358,14 @@ def test_a_re_plan_on_the_same_curves_takes_on_the_plans_model_samples(curves):
     interpolated at a start between two sample times.  A re-plan after a clue (the curves
     moved) or with other sample settings, or without the plan replaced, draws fresh ones."""
     sc = _scenario()
-    plan = plan_team(sc, curves, None, options=FAST)
+    keep_all = dataclasses.replace(FAST, unfound_only=False)  # every sample carried on
+    plan = plan_team(sc, curves, None, options=keep_all)
     ev0 = plan.state.ev
     assert plan.info['samples'] == 'fresh' and ev0.n == FAST.samples
     pos = {'uav_1': (1200.0, -300.0), 'ugv_2': (-400.0, 900.0)}
     for t in (4200.0, 4205.0):  # on a sample time, and between two
         re = plan_team(sc, curves, None, t_start_s=t, positions=pos,
-                       vehicles=['uav_1', 'ugv_2'], options=FAST, previous=plan)
+                       vehicles=['uav_1', 'ugv_2'], options=keep_all, previous=plan)
         assert re.success and re.info['samples'] == 'carried'
         ev = re.state.ev
         later = ev0.times > t + 1e-9
@@ -389,6 +390,65 @@ def test_a_re_plan_on_the_same_curves_takes_on_the_plans_model_samples(curves):
         re = plan_team(sc, c, None, t_start_s=4200.0, positions=pos,
                        vehicles=['uav_1', 'ugv_2'], **args)
         assert re.info['samples'] == 'fresh', kw
+
+
+def test_a_re_plan_scores_only_the_samples_the_plan_replaced_did_not_sweep(curves):
+    """The posterior: after a lost vehicle, the carried samples less those any vehicle of
+    the plan replaced swept before the re-plan (a swept-disk reference check); after a clue,
+    fresh samples from the clue's time less those swept since, as many as an independent
+    dense check of other walkers gives."""
+    from wisar_coordinator.motion import simulate_paths
+
+    sc = _scenario()
+    plan = plan_team(sc, curves, None, options=FAST)
+    ev0 = plan.state.ev
+    t = 4205.0
+    pos = {'uav_1': (1200.0, -300.0), 'ugv_2': (-400.0, 900.0)}
+    re = plan_team(sc, curves, None, t_start_s=t, positions=pos, vehicles=['uav_1', 'ugv_2'],
+                   options=FAST, previous=plan)
+    early = ev0.times < t
+    k = int(np.searchsorted(ev0.times, t))
+    times = np.append(ev0.times[early], t)
+    xy = np.concatenate([ev0.xy[:, early], 0.5 * (ev0.xy[:, k - 1:k] + ev0.xy[:, k:k + 1])],
+                        axis=1)
+    names = sorted(plan.trajectories)
+    radii = np.array([30.0 if n.startswith('uav') else 5.0 for n in names])
+    # Dense reference: 0.1 s samples of the vehicles (their own paths) and of the samples
+    # (straight between their sample times).
+    fine = np.arange(times[0], t + 1e-9, 0.1)
+    j = np.clip(np.searchsorted(times, fine, side='right') - 1, 0, times.size - 2)
+    f = ((fine - times[j]) / (times[j + 1] - times[j]))[None, :, None]
+    dense = ((1.0 - f) * xy[:, j] + f * xy[:, j + 1]).astype(np.float32)
+    swept = np.zeros(ev0.n, bool)
+    for n, r in zip(names, radii):
+        v = plan.trajectories[n].position_at(fine).astype(np.float32)
+        swept |= (np.hypot(dense[..., 0] - v[:, 0], dense[..., 1] - v[:, 1]) <= r).any(axis=1)
+    assert 10 < swept.sum() < 150
+    assert re.info['samples_swept_before'] == swept.sum()
+    ev = re.state.ev
+    assert ev.n == ev0.n - swept.sum()
+    assert_array_equal(ev.xy[:, 1:], ev0.xy[~swept][:, ev0.times > t])
+    # After a clue on uav_1's path, 60 s before the plan's start: the walks from then, less
+    # what the plan swept up to the re-plan.
+    many = dataclasses.replace(FAST, samples=1000)
+    big = plan_team(sc, curves, None, options=many)
+    spot = tuple(float(c) for c in big.trajectories['uav_1'].position_at(3750.0))
+    moved = curves.with_origin(spot, 3540.0)
+    t = 3900.0
+    clue = plan_team(sc, moved, None, t_start_s=t, positions=pos, vehicles=['uav_1', 'ugv_2'],
+                     options=many, previous=big)
+    assert clue.info['samples'] == 'fresh'
+    share = clue.info['samples_swept_before'] / 1000.0
+    assert clue.state.ev.n == 1000 - clue.info['samples_swept_before']
+    fine = np.arange(3600.0, t + 1e-9, 0.2)
+    walk = simulate_paths(sc.target.model, None, 3000, fine - 3540.0, np.random.default_rng(4),
+                          start_xy=spot, lkp=spot).astype(np.float32)
+    hit = np.zeros(3000, bool)
+    for n, r in zip(names, radii):
+        v = big.trajectories[n].position_at(fine).astype(np.float32)
+        hit |= (np.hypot(walk[..., 0] - v[:, 0], walk[..., 1] - v[:, 1]) <= r).any(axis=1)
+    assert hit.mean() > 0.05
+    assert share == pytest.approx(hit.mean(), abs=0.04)
 
 
 def test_finds_more_than_the_paper_method_on_fixed_targets():

@@ -317,18 +317,21 @@ def test_swept_since_is_the_first_sweep_of_a_dense_check():
     from types import SimpleNamespace
 
     from engine_fixtures import small_scenario
-    from wisar_coordinator.planning.am2 import swept_since
+    from wisar_coordinator.planning.evaluate import swept_since
     from wisar_msgs_py.types import Trajectory
 
     sc = small_scenario(uavs=1, ugvs=1, method='am2')
     rng = np.random.default_rng(11)
     ts = np.arange(0.0, 301.0, 10.0)
-    # A UAV flying east at 50 m/s, a UGV standing still, particles wandering nearby.
+    # A UAV flying east at 50 m/s, a UGV standing still, particles wandering near either.
     prev = SimpleNamespace(t_start_s=0.0, trajectories={
         'uav_1': Trajectory([0.0, 300.0], [[-7500.0, 0.0], [7500.0, 0.0]]),
-        'ugv_1': Trajectory([0.0, 300.0], [[300.0, 200.0], [300.0, 200.0]])})
+        'ugv_1': Trajectory([0.0, 300.0], [[300.0, 2000.0], [300.0, 2000.0]])})
     start = rng.uniform([-6000.0, -120.0], [6000.0, 260.0], (400, 2))
     vel = rng.normal(0.0, 1.5, (400, 2))
+    # Five particles that walk past the UGV only, far from the UAV's line.
+    start[:5] = [[300.0 + 40.0 * i, 2000.0 - 30.0] for i in range(5)]
+    vel[:5] = [[-0.4 * i, 0.3] for i in range(5)]
     parts = start[:, None] + vel[:, None] * ts[None, :, None]
     got = swept_since(sc, prev, ts, parts, None)
     # Dense check: 0.05 s samples of every interval (both move linearly within it).
@@ -344,9 +347,8 @@ def test_swept_since_is_the_first_sweep_of_a_dense_check():
     hit = np.isfinite(want)
     assert 30 < hit.sum() < 370
     assert_array_equal(np.isfinite(got), hit)
-    # Reported at the end of the interval of the first contact.
-    k = np.ceil(want[hit] / 10.0 - 1e-9) * 10.0
-    assert_allclose(got[hit], np.maximum(k, 10.0))
+    assert_allclose(got[hit], want[hit], atol=0.06)  # the first contact, within a dense step
+    assert np.isfinite(got[:5]).sum() >= 3  # the UGV's
 
 
 def test_am2_clue_replan_starts_without_what_the_team_swept_since_the_clue():

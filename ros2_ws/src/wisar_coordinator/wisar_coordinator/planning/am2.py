@@ -45,6 +45,7 @@ import numpy as np
 from wisar_msgs_py.types import Trajectory
 
 from wisar_coordinator.coverage import first_contacts
+from .evaluate import swept_since
 from .team import TeamPlan, TeamPlanOptions, fit_window, setup
 
 
@@ -112,32 +113,6 @@ def previous_belief(previous, curves, t0: float, options: 'Am2Options'):
                                 rel_tol=1e-9)):
         return None
     return b
-
-
-def swept_since(scenario, previous, times_s, particles, terrain) -> np.ndarray:
-    """``(P,)`` the first of ``times_s`` (increasing, ``T``) at which a vehicle of
-    ``previous`` (a team plan) swept each of ``particles`` ``(P, T, 2)`` (positions at those
-    times), ``inf`` where none did: the swept-disk test of the detection check over each
-    interval, UAVs only where the particle is visible from the air.  Vehicles of the plan
-    that are not in the scenario's team are left out."""
-    specs = {v.name: v for v in tuple(scenario.team.uavs) + tuple(scenario.team.ugvs)}
-    names = [n for n in sorted(getattr(previous, 'trajectories', {}) or {}) if n in specs]
-    out = np.full(particles.shape[0], np.inf)
-    ts = np.asarray(times_s, float)
-    if not names or ts.size < 2:
-        return out
-    vxy = np.stack([previous.trajectories[n].position_at(ts) for n in names])
-    radii = np.array([float(specs[n].radius_m) for n in names])
-    is_uav = np.array([specs[n].kind == 'uav' for n in names])
-    vis = None
-    if terrain is not None and terrain.has_trees:
-        vis = np.asarray(terrain.visible_from_air(particles), bool)
-    steps, _ = first_contacts(vxy, particles, radii, target_visible=vis,
-                              visibility_applies=is_uav if vis is not None else None)
-    k = np.where(steps >= 0, steps, np.iinfo(np.int64).max).min(axis=1)
-    hit = k < np.iinfo(np.int64).max
-    out[hit] = ts[np.minimum(k[hit] + 1, ts.size - 1)]
-    return out
 
 
 def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehicles=None,

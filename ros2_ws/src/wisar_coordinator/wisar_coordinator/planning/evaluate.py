@@ -52,21 +52,65 @@ class EvalSet:
 
 
 def make_eval_set(model, terrain, curves, t_start_s: float, t_end_s: float, n: int,
-                  dt_s: float, rng: np.random.Generator, start_xy=None) -> EvalSet:
+                  dt_s: float, rng: np.random.Generator, start_xy=None,
+                  history_from_s=None):
     """``n`` samples of ``model`` leaving the curves' origin (``curves.lkp`` at
     ``curves.times_s[0]``; or ``start_xy``) and walking over ``terrain``, sampled every
-    ``dt_s`` from ``t_start_s`` to ``t_end_s``."""
+    ``dt_s`` from ``t_start_s`` to ``t_end_s``.  With ``history_from_s`` (before
+    ``t_start_s``, not before the origin) returns ``(eval set, (times, xy))``: also the
+    samples' positions every ``dt_s`` from then to ``t_start_s`` (both included)."""
     from wisar_coordinator.motion import simulate_paths
 
     t0 = float(curves.times_s[0])
     steps = max(1, int(np.ceil((t_end_s - t_start_s) / dt_s - 1e-9)))
     times = np.linspace(t_start_s, t_end_s, steps + 1)
+    hist = np.zeros(0)
+    if history_from_s is not None:
+        hist = np.arange(max(float(history_from_s), t0), t_start_s - 1e-9, dt_s)
     start = tuple(curves.lkp) if start_xy is None else tuple(start_xy)
-    xy = simulate_paths(model, terrain, int(n), times - t0, rng, start_xy=start,
-                        lkp=tuple(curves.lkp))
+    xy = simulate_paths(model, terrain, int(n), np.concatenate([hist, times]) - t0, rng,
+                        start_xy=start, lkp=tuple(curves.lkp))
+    past, xy = xy[:, :hist.size + 1], xy[:, hist.size:]
     visible = (np.ones(xy.shape[:2], bool) if terrain is None
                else np.asarray(terrain.visible_from_air(xy), bool))
-    return EvalSet(times, xy, visible)
+    ev = EvalSet(times, xy, visible)
+    if history_from_s is None:
+        return ev
+    return ev, (np.append(hist, t_start_s), past)
+
+
+def swept_since(scenario, previous, times_s, particles, terrain) -> np.ndarray:
+    """``(P,)`` the first time at which a vehicle of ``previous`` (a team plan) swept each of
+    ``particles`` ``(P, T, 2)`` (model samples or AM-2's particles at the increasing
+    ``times_s``, straight between them), ``inf`` where none did.  The plan scorer's contact
+    tests (:class:`.plus.PlanScorer`): the UAVs' own segments, exactly, only where the
+    particle is visible from the air; the UGVs at the particles' times.  Vehicles of the plan
+    that are not in the scenario's team are left out."""
+    from .plus import PlanScorer
+
+    specs = {v.name: v for v in tuple(scenario.team.uavs) + tuple(scenario.team.ugvs)}
+    names = [n for n in sorted(getattr(previous, 'trajectories', {}) or {}) if n in specs]
+    out = np.full(particles.shape[0], np.inf)
+    ts = np.asarray(times_s, float)
+    if not names or ts.size < 2:
+        return out
+    vis = (np.ones(particles.shape[:2], bool) if terrain is None or not terrain.has_trees
+           else np.asarray(terrain.visible_from_air(particles), bool))
+    scorer = PlanScorer(EvalSet(ts, np.ascontiguousarray(particles, float), vis), ts[-1])
+    vt = float(scenario.target.model.speed_max_mps)
+    ugvs = []
+    for n in names:
+        v = specs[n]
+        if v.kind == 'uav':
+            out = np.minimum(out, scorer.uav_times(previous.trajectories[n],
+                                                   float(v.radius_m), float(v.speed_mps), vt))
+        else:
+            ugvs.append(n)
+    if ugvs:
+        t_g = scorer.ugv_times([previous.trajectories[n] for n in ugvs],
+                               [float(specs[n].radius_m) for n in ugvs])
+        out = np.minimum(out, t_g.min(axis=1))
+    return out
 
 
 @dataclass
@@ -90,6 +134,24 @@ class ModelSamples:
 
 def _origin(curves) -> tuple:
     return (float(curves.lkp[0]), float(curves.lkp[1]), float(curves.times_s[0]))
+
+
+def carried_history(previous, t0: float):
+    """``(times, xy)``: the positions of the model samples of ``previous`` (its
+    :class:`ModelSamples`) from its start to ``t0`` (interpolated there), in the order of
+    :func:`carried_samples`; None when it has none covering ``t0``."""
+    st = getattr(previous, 'state', None)
+    if not isinstance(st, ModelSamples):
+        return None
+    ts = st.ev.times
+    if ts.size < 2 or not ts[0] <= t0 <= ts[-1]:
+        return None
+    k = min(max(int(np.searchsorted(ts, t0, side='right')), 1), ts.size - 1)
+    f = (t0 - ts[k - 1]) / (ts[k] - ts[k - 1])
+    xy0 = (1.0 - f) * st.ev.xy[:, k - 1] + f * st.ev.xy[:, k]
+    early = ts < t0 - 1e-9
+    return (np.append(ts[early], t0),
+            np.concatenate([st.ev.xy[:, early], xy0[:, None]], axis=1))
 
 
 def carried_samples(previous, curves, t0: float, t_end: float, terrain, options):

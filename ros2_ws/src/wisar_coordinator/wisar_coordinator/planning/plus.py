@@ -62,7 +62,8 @@ import numpy as np
 from wisar_msgs_py.types import Trajectory
 
 from .curveops import TWO_PI, ops_for
-from .evaluate import ModelSamples, carried_samples
+from .evaluate import (EvalSet, ModelSamples, carried_history, carried_samples,
+                       swept_since)
 from .team import TeamPlan, TeamPlanOptions, eval_set, fit_window, setup
 from .uav_range import strictly_timed, sweep_start
 
@@ -78,7 +79,10 @@ class PlusOptions(TeamPlanOptions):
     bands of the UGV allocation; ``min_band_pct``: narrowest UAV band tried; ``passes``: pass
     counts the UAV band is solved for (more than one only for band starts whose band for one
     pass fewer reaches 100 %); ``hidden_breaks_track``: a UAV find counts only if the sample
-    stays visible from the air until a UGV can be there (:meth:`PlanScorer.confirmable`)."""
+    stays visible from the air until a UGV can be there (:meth:`PlanScorer.confirmable`);
+    ``unfound_only``: a re-plan scores only the model samples that the plan it replaces did
+    not sweep before the re-plan (after a clue: since the clue's time), the posterior given
+    that the person has not been found."""
 
     samples: int = 1000
     lane_length_m: float = 1500.0
@@ -92,6 +96,7 @@ class PlusOptions(TeamPlanOptions):
     closer_window_s: float = 240.0
     passes: tuple = (1, 2)
     hidden_breaks_track: bool = True
+    unfound_only: bool = True
 
     def validate(self):
         def bad(key, problem):
@@ -944,8 +949,24 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     vt_max = float(scenario.target.model.speed_max_mps)
     ev = carried_samples(previous, curves, t0, t_end, terrain, o)
     info['samples'] = 'fresh' if ev is None else 'carried'
-    if ev is None:
+    past = None
+    if ev is not None:
+        past = carried_history(previous, t0)
+    elif (o.unfound_only and getattr(previous, 'trajectories', None)
+          and float(curves.times_s[0]) < t0):
+        # A clue's fresh model: the samples' walks from the clue's time, to leave out those
+        # the replaced plan swept since then.
+        ev, past = eval_set(scenario, curves, terrain, s, history_from_s=max(
+            float(curves.times_s[0]), float(getattr(previous, 't_start_s', t0))))
+    else:
         ev = eval_set(scenario, curves, terrain, s)
+    if o.unfound_only and past is not None:
+        # The person was not found by the plan replaced: score only the samples it did not
+        # sweep (the posterior), unless it swept nearly all of them.
+        gone = np.isfinite(swept_since(scenario, previous, past[0], past[1], terrain))
+        info['samples_swept_before'] = int(gone.sum())
+        if (~gone).sum() >= max(50, ev.n // 20) and gone.any():
+            ev = EvalSet(ev.times, ev.xy[~gone], ev.visible[~gone])
     scorer = PlanScorer(ev, t_end, hidden_breaks_track=o.hidden_breaks_track)
     info['timings_s']['samples'] = time.perf_counter() - clock
     uavs = [(v.name, float(v.speed_mps), float(v.radius_m)) for v in s.uavs]

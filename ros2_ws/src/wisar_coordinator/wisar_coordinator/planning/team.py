@@ -147,7 +147,9 @@ def fit_window(traj: Trajectory, t0: float, t_end: float) -> Trajectory:
     return Trajectory(t_new, xy_new)
 
 
-def eval_set(scenario, curves, terrain, s: Setup):
+def eval_set(scenario, curves, terrain, s: Setup, history_from_s=None):
+    """The planners' model samples of the setup's window (:func:`.evaluate.make_eval_set`;
+    with ``history_from_s`` also their positions from then to the window's start)."""
     from .evaluate import make_eval_set
 
     start = None
@@ -155,7 +157,8 @@ def eval_set(scenario, curves, terrain, s: Setup):
             and np.allclose(curves.lkp, scenario.lkp)):
         start = scenario.target.start
     return make_eval_set(scenario.target.model, terrain, curves, s.t0, s.t_end,
-                         s.options.samples, s.options.eval_dt_s, s.rng, start_xy=start)
+                         s.options.samples, s.options.eval_dt_s, s.rng, start_xy=start,
+                         history_from_s=history_from_s)
 
 
 # ---------------------------------------------------------------------------------------------
