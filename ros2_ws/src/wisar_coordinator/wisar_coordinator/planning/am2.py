@@ -45,7 +45,7 @@ import numpy as np
 from wisar_msgs_py.types import Trajectory
 
 from wisar_coordinator.coverage import first_contacts
-from .evaluate import swept_since
+from .evaluate import swept_since, sweeps_from
 from .team import TeamPlan, TeamPlanOptions, fit_window, setup
 
 
@@ -146,10 +146,8 @@ def plan_am2(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         # A fresh model after a clue starts before the re-plan: the particles walk from the
         # clue's time, and those the replaced plan's vehicles swept on the way to now start
         # with no weight.
-        hist = np.zeros(0)
-        if previous is not None and getattr(previous, 'trajectories', None):
-            t_from = max(c0, float(getattr(previous, 't_start_s', t0)))
-            hist = np.arange(t_from, t0 - 1e-9, dt)
+        t_from = sweeps_from(curves, previous, t0)
+        hist = np.zeros(0) if t_from is None else np.arange(t_from, t0 - 1e-9, dt)
         part = simulate_paths(scenario.target.model, terrain, o.particles,
                               np.concatenate([hist, ext]) - c0, s.rng,
                               start_xy=tuple(curves.lkp), lkp=tuple(curves.lkp))  # (P, T, 2)

@@ -79,6 +79,17 @@ def make_eval_set(model, terrain, curves, t_start_s: float, t_end_s: float, n: i
     return ev, (np.append(hist, t_start_s), past)
 
 
+def sweeps_from(curves, previous, t0: float):
+    """The time from which the sweeps of ``previous`` (the plan a re-plan at ``t0``
+    replaces) tell where a fresh model's walkers are not: the later of the curves' origin
+    (after a clue, the clue's time) and the plan's start; None without a plan with
+    trajectories, or when that time is not before ``t0``."""
+    if previous is None or not getattr(previous, 'trajectories', None):
+        return None
+    t_from = max(float(curves.times_s[0]), float(getattr(previous, 't_start_s', t0)))
+    return t_from if t_from < t0 else None
+
+
 def swept_since(scenario, previous, times_s, particles, terrain) -> np.ndarray:
     """``(P,)`` the first time at which a vehicle of ``previous`` (a team plan) swept each of
     ``particles`` ``(P, T, 2)`` (model samples or AM-2's particles at the increasing

@@ -63,7 +63,7 @@ from wisar_msgs_py.types import Trajectory
 
 from .curveops import TWO_PI, ops_for
 from .evaluate import (EvalSet, ModelSamples, carried_history, carried_samples,
-                       swept_since)
+                       swept_since, sweeps_from)
 from .team import TeamPlan, TeamPlanOptions, eval_set, fit_window, setup
 from .uav_range import strictly_timed, sweep_start
 
@@ -952,12 +952,11 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     past = None
     if ev is not None:
         past = carried_history(previous, t0)
-    elif (o.unfound_only and getattr(previous, 'trajectories', None)
-          and float(curves.times_s[0]) < t0):
+    elif o.unfound_only and sweeps_from(curves, previous, t0) is not None:
         # A clue's fresh model: the samples' walks from the clue's time, to leave out those
         # the replaced plan swept since then.
-        ev, past = eval_set(scenario, curves, terrain, s, history_from_s=max(
-            float(curves.times_s[0]), float(getattr(previous, 't_start_s', t0))))
+        ev, past = eval_set(scenario, curves, terrain, s,
+                            history_from_s=sweeps_from(curves, previous, t0))
     else:
         ev = eval_set(scenario, curves, terrain, s)
     if o.unfound_only and past is not None:
