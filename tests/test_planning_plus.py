@@ -14,7 +14,7 @@ from wisar_coordinator.planning import METHODS, plan_team
 from wisar_coordinator.planning.curveops import ops_for
 from wisar_coordinator.planning.evaluate import EvalSet, make_eval_set
 from wisar_coordinator.planning.plus import (PlanScorer, PlusOptions, SerpentineSpec,
-                                             band_areas, band_width_pct, effort_quantiles,
+                                             band_areas, effort_quantiles,
                                              simulate_serpentines, stone_allocation,
                                              uav_groups)
 from wisar_msgs_py.scenario import VehicleSpec, load_scenario
@@ -83,15 +83,20 @@ def test_effort_quantiles():
 
 # ------------------------------------------------------------------------- geometry
 
-def test_band_width_and_areas_match_the_analytic_curves(curves):
+def test_lane_steps_and_band_areas_match_the_analytic_curves(curves):
     ops = ops_for(curves)
     th = np.array([0.3, 2.0])
     t = np.array([4000.0, 5000.0])
     p = np.array([30.0, 70.0])
     # r = (0.15 + 0.009 p) t (1 + e cos theta): dr/dp = 0.009 t (1 + e cos theta).
     drdp = 0.009 * t * (1 + 0.1 * np.cos(th))
-    # (the table is linear in bearing between its 1 degree nodes: 1e-5 of cos)
-    assert_allclose(band_width_pct(ops, th, t, p, 30.0), 60.0 / drdp, rtol=1e-5)
+    # The curve 60 m out on the same bearing (a lane's next lane), by inverting the table;
+    # linear in p, so 60 / (dr/dp) percent out (the table is linear in bearing between its
+    # 1 degree nodes: 1e-5 of cos).
+    out = ops.percentile_at(th, ops.radius(th, t, p) + 60.0, t)
+    assert_allclose(out - p, 60.0 / drdp, rtol=1e-5)
+    assert_allclose(ops.percentile_at(th, ops.radius(th, t, p), t), p, rtol=1e-12)
+    assert_allclose(ops.percentile_at(th, np.array([0.0, 1e7]), t), [0.0, 100.0])
     # Area between two curves of the same shape: integral of r^2/2 over the bearings.
     c0 = analytic_curves(t_max_s=6000.0)
     r = lambda q: (0.15 + 0.009 * q) * 4000.0  # noqa: E731
@@ -114,35 +119,59 @@ def test_serpentine_lanes_abut_and_are_flown_at_full_speed(curves):
     res = simulate_serpentines(curves, [_spec(curves), _spec(curves, prog=-1, spacing=0.8)])
     for r, sp in zip(res, (1.0, 0.8)):
         tr = r.trajectory
-        v = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
-        assert_allclose(v[1:], 50.0, rtol=1e-6)
+        step = np.hypot(*np.diff(tr.xy, axis=0).T)
+        v = step / np.diff(tr.t)
+        # Every step at full speed, but for the lane flown back to a sector's shared edge
+        # and the first lane of the next sector, which start where the UAV is (eq. 11 to
+        # a point micrometres away: the curve has grown that much).
+        assert_allclose(v[1:][step[1:] > 1e-3], 50.0, rtol=1e-6)
+        assert np.sum(step[1:] <= 1e-3) <= 2 * len(_spec(curves).sectors_rad)
         rows = r.path
         lane = rows[1:][rows[1:, 5] == 0]
         # Every lane point lies on its curve at its time (IsoCurves, not the planner's ops).
         rc = curves.radius(lane[:, 3], lane[:, 0], lane[:, 4])
         assert_allclose(np.hypot(lane[:, 1], lane[:, 2]), rc, rtol=1e-9, atol=1e-6)
-        # Each move to the next lane advances the percentile by `spacing` footprint widths
-        # at that bearing, except the last lane of a sector, which stops on the band's edge.
+        # Each move to the next lane puts it `spacing` footprint widths (60 m) out or in
+        # along that bearing at that time, except the last lane of a sector, which stops
+        # on the band's edge.
         hop = rows[rows[:, 5] == 1]
         prev = rows[np.flatnonzero(rows[:, 5] == 1) - 1]
-        dp = np.abs(hop[:, 4] - prev[:, 4])
-        h = 1e-3
-        drdp = (curves.radius(prev[:, 3], prev[:, 0], prev[:, 4] + h)
-                - curves.radius(prev[:, 3], prev[:, 0], prev[:, 4] - h)) / (2 * h)
-        want = sp * 60.0 / drdp
+        gap = np.abs(curves.radius(prev[:, 3], prev[:, 0], hop[:, 4])
+                     - curves.radius(prev[:, 3], prev[:, 0], prev[:, 4]))
         on_edge = (np.abs(hop[:, 4] - 30.0) < 1e-9) | (np.abs(hop[:, 4] - 50.0) < 1e-9)
-        moved = dp > 0
+        moved = np.abs(hop[:, 4] - prev[:, 4]) > 0
         assert np.sum(moved & ~on_edge) > 10
-        assert_allclose(dp[moved & ~on_edge], want[moved & ~on_edge], rtol=2e-3)
-        assert np.all(dp[moved] <= want[moved] * (1 + 2e-3))
+        assert_allclose(gap[moved & ~on_edge], sp * 60.0, rtol=1e-6)
+        assert np.all(gap[moved] <= sp * 60.0 * (1 + 1e-6))
         assert np.all((rows[:, 4] >= 30.0 - 1e-9) & (rows[:, 4] <= 50.0 + 1e-9))
 
 
-def test_serpentine_lanes_abut_along_a_lopsided_sector():
-    """On curves whose percentile spacing changes with bearing, consecutive lanes stay
-    ``spacing`` footprints apart (radially, on the moving curves) at every bearing of the
-    lane, not only where the lane starts."""
-    lop = analytic_curves(t_max_s=6000.0, ellipticity=0.5)
+def noisy_curves(seed=0, nb=90, t_max_s=6000.0, dt_s=60.0):
+    """Curves as a Monte Carlo table makes them: radii proportional to time, but the
+    radius added by each percent differs at random (0.4-1.6 times the analytic one)
+    from percent to percent and from bearing to bearing."""
+    from planning_fixtures import rate_mps
+    from wisar_coordinator.curves import IsoCurves
+    rng = np.random.default_rng(seed)
+    times = np.arange(0.0, t_max_s + 1e-9, dt_s)
+    pcts = np.linspace(0.0, 100.0, 101)
+    rate = rate_mps(pcts, 0.15)
+    inc = np.diff(rate)[:, None] * rng.uniform(0.4, 1.6, (100, nb))
+    per_s = np.concatenate([np.full((1, nb), rate[0]), rate[0] + np.cumsum(inc, axis=0)])
+    return IsoCurves(times, pcts, 2 * np.pi * np.arange(nb) / nb,
+                     times[:, None, None] * per_s[None])
+
+
+@pytest.mark.parametrize('kind', ['lopsided', 'noisy'])
+def test_serpentine_lanes_abut_along_the_sector(kind):
+    """On curves whose percentile spacing changes with bearing (an ellipse), or from one
+    percent to the next and one bearing to the next (as a Monte Carlo table's does),
+    consecutive lanes stay ``spacing`` footprints apart (radially, on the moving curves)
+    at every bearing of the lane, not only where the lane starts.  (Lanes one local
+    footprint width in percent apart, the rule before, were 34-109 m apart on the noisy
+    table, and left a twentieth of the band unswept on table3's curves.)"""
+    lop = (analytic_curves(t_max_s=6000.0, ellipticity=0.5) if kind == 'lopsided'
+           else noisy_curves())
     spec = _spec(lop, band=(30.0, 60.0), n=1, width=TWO_PI / 4, t1=4200.0)
     r = simulate_serpentines(lop, [spec], dtheta_rad=TWO_PI / 80)[0]
     rows = r.path[r.path[:, 0] < r.t_first_pass_s]
@@ -150,8 +179,10 @@ def test_serpentine_lanes_abut_along_a_lopsided_sector():
     lanes = [ln[ln[:, 5] == 0] for ln in lanes]
     lanes = [ln for ln in lanes if ln.shape[0] >= 5]
     assert len(lanes) >= 4
+    checked = 0
     for l0, l1 in zip(lanes, lanes[1:]):
-        if np.allclose(l0[:, 4], l1[:, 4]):  # the lane flown back to the shared edge
+        if l0.shape == l1.shape and np.allclose(l0[:, 4], l1[:, 4]):
+            # the lane flown back to the shared edge
             continue
         # Match bearings, then compare radii at the later lane's times.
         for row in l1:
@@ -161,6 +192,8 @@ def test_serpentine_lanes_abut_along_a_lopsided_sector():
             gap = (curves_radius(lop, row[3], row[0], row[4])
                    - curves_radius(lop, row[3], row[0], l0[j, 4]))
             assert abs(abs(gap) - 60.0) < 1.5, (gap, row)
+            checked += 1
+    assert checked > 50
 
 
 def curves_radius(c, th, t, p):

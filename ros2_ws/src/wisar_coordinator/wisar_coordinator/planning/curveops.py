@@ -236,8 +236,12 @@ class CurveOps:
         """Percentile whose curve passes through each point at time ``t`` (clamped to
         [0, 100]); same as :meth:`IsoCurves.percentile_of`."""
         xr, yr = x - self.lkp[0], y - self.lkp[1]
-        th = np.mod(np.arctan2(yr, xr), TWO_PI)
-        d = np.hypot(xr, yr)
+        return self.percentile_at(np.mod(np.arctan2(yr, xr), TWO_PI), np.hypot(xr, yr), t)
+
+    def percentile_at(self, th, d, t):
+        """Percentile whose curve is ``d`` metres from the LKP on bearing ``th`` (in
+        [0, 2 pi)) at time ``t`` (clamped to [0, 100]): the inverse of :meth:`radius` in
+        the percentile."""
         k, h = self._bidx(th)
         i0, i1, f = self._tidx(t)
         T = self.table

@@ -19,9 +19,12 @@ undetected mass is when the searcher arrives) in receding-horizon form:
 * **UAVs: sector serpentines.**  Each UAV covers one band ``[a, b]`` of percentiles
   completely, sector by sector: in each sector of bearing (lanes of about
   ``lane_length_m``) it flies arcs of constant percentile on the propagating curve (eq. 11
-  for every step, at full speed), back and forth, each lane ``spacing`` sensor widths from the
-  last *in percentile* (the width a ``2 r`` footprint spans in percentile there and then), so
-  that lanes abut on the moving distribution rather than on the ground.  A sector is swept
+  for every step, at full speed), back and forth, each lane ``spacing`` sensor widths
+  (``2 r``) out from the last along every bearing of the lane, at the time it is planned,
+  and held at the percentile found there (the curve table inverted at that radius), so
+  that lanes abut on the moving distribution rather than on the ground.  (A Monte Carlo
+  table's percent steps are uneven, so a width in percent taken from the local slope, the
+  earlier rule, put lanes 45-76 m apart for a 60 m footprint on table3's curves.)  A sector is swept
   up the band and the next one down it, so no time goes on transit.  Short lanes revisit
   their neighbourhood within tens of seconds, before the walkers drift across the gap (a
   full turn of the curve takes minutes, and a spiral of abutting turns loses a quarter of
@@ -121,16 +124,6 @@ class PlusOptions(TeamPlanOptions):
 # ---------------------------------------------------------------------------------------------
 # Percentile geometry
 
-def band_width_pct(ops, theta, t, p, radius_m):
-    """Width in percent of a ``2 radius_m`` footprint centred on the ``p`` curve at bearing
-    ``theta`` and time ``t``: ``2 r / (d rho / d p)`` (lanes arrays)."""
-    dp = 0.5
-    hi = np.minimum(p + dp, 100.0)
-    lo = np.maximum(p - dp, 0.0)
-    drdp = (ops.radius(theta, t, hi) - ops.radius(theta, t, lo)) / np.maximum(hi - lo, 1e-9)
-    return 2.0 * radius_m / np.maximum(drdp, 1e-6)
-
-
 def band_areas(curves, t_s: float, edges_pct) -> np.ndarray:
     """Area (m^2) between consecutive curves ``edges_pct`` at time ``t_s`` (polygon areas
     through the table's bearings), shape ``(len(edges) - 1,)``."""
@@ -191,12 +184,14 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
     ``K + 1`` points at fixed bearings of the sector, each with its own percentile.  A cycle
     is a *move* step, then the lane:
 
-    * the move: to the next lane, whose percentile at each of the ``K + 1`` bearings is the
-      previous lane's there plus ``spacing`` footprint widths (:func:`band_width_pct` at that
-      bearing, percentile and the current time; clipped to the band), so that consecutive
-      lanes abut all along the sector on the moving distribution; or, when the band of the
-      sector is done, to the entry of the next sector (no move when it is adjacent, a
-      straight transit otherwise), whose first lane keeps the percentile reached; or, when
+    * the move: to the next lane, whose percentile at each of the ``K + 1`` bearings is
+      that of the curve ``spacing`` footprints (``spacing * 2 r`` metres) out from (or in
+      from) the previous lane's there, at the current time (:meth:`CurveOps.percentile_at`;
+      clipped to the band), so that consecutive lanes abut all along the sector on the
+      moving distribution, however unevenly the table's percents are spaced; or, when the
+      band of the sector is done, to the entry of the next sector (no move when it is
+      adjacent, a straight transit otherwise), whose first lane keeps the percentile
+      reached; or, when
       the band ended on the far edge, nowhere: the lane that follows is flown back to the
       edge shared with the next sector;
     * the lane: ``K`` steps across the sector, away from the edge the UAV is on.
@@ -215,9 +210,9 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
     if len(specs) == 0:
         return []
     z = _serpentine_inputs(ops, specs, dtheta_rad)
-    flat, _, _, times, pcts, nb, t_step, p_step, lkp0, lkp1 = ops.kernel_tables()
+    flat, table, _, times, pcts, nb, t_step, p_step, lkp0, lkp1 = ops.kernel_tables()
     rows, counts, t_first, lanes, progress_end, s_idx = run_serpentines(
-        flat, times, pcts, nb, t_step, p_step, lkp0, lkp1, z['sec'], z['nsec'], z['v'],
+        flat, table, times, pcts, nb, t_step, p_step, lkp0, lkp1, z['sec'], z['nsec'], z['v'],
         z['rad'], z['kap'], z['t_end'], z['t_beg'], z['prog'], z['a'], z['b'], z['x'],
         z['y'], z['K'], int(max_cycles))
     paths = np.split(rows, np.cumsum(counts)[:-1])
@@ -354,10 +349,15 @@ def simulate_serpentines_reference(curves, specs, *, dtheta_rad: float = TWO_PI 
                 jg = A_[go]
                 thg = lo[jg, None] + (hi[jg] - lo[jg])[:, None] * frac_k[None, :]
                 tg = np.repeat(t[jg], K + 1)
-                w = band_width_pct(ops, thg.reshape(-1), tg, LP[jg].reshape(-1),
-                                   np.repeat(rad[jg], K + 1)).reshape(jg.size, K + 1)
-                LP[jg] = np.clip(LP[jg] + d_p[jg, None] * kap[jg, None] * w,
-                                 a[jg, None], b[jg, None])
+                # The next lane one sensor width (times ``kap``) out, in metres on each
+                # bearing of the lane grid: ``w``, its step in percent over ``kap``.
+                thf, pf = thg.reshape(-1), LP[jg].reshape(-1)
+                r_new = np.maximum(ops.radius(thf, tg, pf) + np.repeat(
+                    d_p[jg] * kap[jg] * 2.0 * rad[jg], K + 1), 0.0)
+                p_new = ops.percentile_at(np.mod(thf, TWO_PI), r_new, tg).reshape(jg.size,
+                                                                                   K + 1)
+                w = np.abs(p_new - LP[jg]) / kap[jg, None]
+                LP[jg] = np.clip(p_new, a[jg, None], b[jg, None])
                 w_last[jg] = w.mean(axis=1)
                 p1[go] = LP[jg, grid_index(jg)]
             out = st[done]

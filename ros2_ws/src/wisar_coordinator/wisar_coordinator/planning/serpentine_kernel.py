@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from ..jit import njit
-from .sweep_kernel import _intercept, _push, _radius
+from .sweep_kernel import _intercept, _percentile_at, _push, _radius
 
 TWO_PI = 2.0 * math.pi
 
@@ -87,7 +87,7 @@ def _np_sum(a, lo, n):
 
 
 @njit(cache=True)
-def run_serpentines(flat, times, pcts, nb, t_step, p_step, lkp0, lkp1, sec, nsec, v, rad,
+def run_serpentines(flat, table, times, pcts, nb, t_step, p_step, lkp0, lkp1, sec, nsec, v, rad,
                     kap, t_end, t_beg, prog, a, b, x_in, y_in, K, max_cycles):
     """Fly every spec (see :func:`.plus.simulate_serpentines`): ``sec`` ``(L, S, 2)`` the
     sectors (``nsec`` of each used), the other inputs one value per spec, ``K`` the lane
@@ -139,13 +139,12 @@ def run_serpentines(flat, times, pcts, nb, t_step, p_step, lkp0, lkp1, sec, nsec
                     for k in range(K + 1):
                         thg = lo + (hi - lo) * (k / K)
                         p = LP[k]
-                        p_hi = min(p + 0.5, 100.0)
-                        p_lo = max(p - 0.5, 0.0)
-                        drdp = (_radius(flat, times, pcts, nb, dth, t_step, p_step, thg, t, p_hi)
-                                - _radius(flat, times, pcts, nb, dth, t_step, p_step, thg, t,
-                                          p_lo)) / max(p_hi - p_lo, 1e-9)
-                        w[k] = 2.0 * ri / max(drdp, 1e-6)
-                        LP[k] = min(max(LP[k] + d_p * ki * w[k], ai), bi)
+                        r_new = max(_radius(flat, times, pcts, nb, dth, t_step, p_step, thg, t, p)
+                                    + d_p * ki * 2.0 * ri, 0.0)
+                        p_new = _percentile_at(table, times, pcts, nb, dth, t_step,
+                                               thg % TWO_PI, r_new, t)
+                        w[k] = abs(p_new - p) / ki
+                        LP[k] = min(max(p_new, ai), bi)
                     w_last = _np_sum(w, 0, K + 1) / (K + 1)
                     u = ((th - lo + 1e-9) % TWO_PI) / max(hi - lo, 1e-12)
                     g = min(max(int(np.rint(u * K)), 0), K)

@@ -115,8 +115,14 @@ def _length(ltab, times, pcts, t_step, p_step, t, p):
 def _percentile_of(table, times, pcts, nb, dth, t_step, lkp0, lkp1, x, y, t):
     xr = x - lkp0
     yr = y - lkp1
-    th = math.atan2(yr, xr) % TWO_PI
-    d = math.hypot(xr, yr)
+    return _percentile_at(table, times, pcts, nb, dth, t_step, math.atan2(yr, xr) % TWO_PI,
+                          math.hypot(xr, yr), t)
+
+
+@njit(cache=True)
+def _percentile_at(table, times, pcts, nb, dth, t_step, th, d, t):
+    """Percentile of the curve ``d`` from the LKP on bearing ``th`` (in [0, 2 pi)) at ``t``,
+    as :meth:`.curveops.CurveOps.percentile_at`."""
     k, h = _bidx(nb, dth, th)
     i0, i1, f = _tidx(times, t_step, t)
     n = pcts.size
