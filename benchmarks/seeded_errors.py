@@ -60,6 +60,7 @@ SCN = 'wisar_msgs_py/scenario.py'
 WLK = 'wisar_coordinator/walk_kernel.py'
 SCK = 'wisar_coordinator/planning/shortcut_kernel.py'
 ASK = 'wisar_coordinator/planning/astar_kernel.py'
+SRK = 'wisar_coordinator/planning/serpentine_kernel.py'
 
 T_UAV = ['tests/test_planning_uav.py']
 T_UGV = ['tests/test_planning_ugv.py']
@@ -297,8 +298,16 @@ SEEDS = [
     Seed('plus-stone-mass', 'proposed_plus (Stone)', 'allocation by mass, not mass per area',
          PLUS, one('g = m[ok] / A[ok]', 'g = m[ok]'), T_PLUS),
     Seed('plus-lanes-double', 'proposed_plus (UAVs)', 'serpentine lanes two footprints apart',
-         PLUS, one('LP[jg] + d_p[jg, None] * kap[jg, None] * w,',
-                   'LP[jg] + d_p[jg, None] * kap[jg, None] * 2.0 * w,'), T_PLUS),
+         SRK, one('+ d_p * ki * 2.0 * ri, 0.0)', '+ d_p * ki * 4.0 * ri, 0.0)'), T_PLUS),
+    Seed('plus-lanes-local-width', 'proposed_plus (UAVs)', 'serpentine lanes one local '
+         'footprint width in percent apart (the table\'s slope over 1 %)', SRK,
+         one('                        p_new = _percentile_at(table, times, pcts, nb, dth, t_step,\n'
+             '                                               thg % TWO_PI, r_new, t)',
+             '                        p_new = p + d_p * ki * 2.0 * ri / max((_radius(\n'
+             '                            flat, times, pcts, nb, dth, t_step, p_step, thg, t,\n'
+             '                            min(p + 0.5, 100.0)) - _radius(\n'
+             '                            flat, times, pcts, nb, dth, t_step, p_step, thg, t,\n'
+             '                            max(p - 0.5, 0.0))) / 1.0, 1e-6)'), T_PLUS),
     Seed('plus-uav-overspeed', 'proposed_plus (UAVs)', 'serpentine steps flown at 1.2 v', PLUS,
          one('dt, r1 = ops.intercept_time(th1, p1, x[idx], y[idx], t[idx], v[idx],',
              'dt, r1 = ops.intercept_time(th1, p1, x[idx], y[idx], t[idx], 1.2 * v[idx],'),
