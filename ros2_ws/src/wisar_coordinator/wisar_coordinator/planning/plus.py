@@ -24,8 +24,8 @@ undetected mass is when the searcher arrives) in receding-horizon form:
   and held at the percentile found there (the curve table inverted at that radius), so
   that lanes abut on the moving distribution rather than on the ground.  (A Monte Carlo
   table's percent steps are uneven, so a width in percent taken from the local slope, the
-  earlier rule, put lanes 45-76 m apart for a 60 m footprint on table3's curves.)  A sector is swept
-  up the band and the next one down it, so no time goes on transit.  Short lanes revisit
+  earlier rule, put lanes 45-76 m apart for a 60 m footprint on table3's curves.)  A sector
+  is swept up the band and the next one down it, so no time goes on transit.  Short lanes revisit
   their neighbourhood within tens of seconds, before the walkers drift across the gap (a
   full turn of the curve takes minutes, and a spiral of abutting turns loses a quarter of
   the targets between its turns).  The UAVs share the circle in contiguous groups of
@@ -191,9 +191,8 @@ def simulate_serpentines(curves, specs, *, dtheta_rad: float = TWO_PI / 90,
       moving distribution, however unevenly the table's percents are spaced; or, when the
       band of the sector is done, to the entry of the next sector (no move when it is
       adjacent, a straight transit otherwise), whose first lane keeps the percentile
-      reached; or, when
-      the band ended on the far edge, nowhere: the lane that follows is flown back to the
-      edge shared with the next sector;
+      reached; or, when the band ended on the far edge, nowhere: the lane that follows is
+      flown back to the edge shared with the next sector;
     * the lane: ``K`` steps across the sector, away from the edge the UAV is on.
 
     Every step is eq. 11: the UAV flies straight at full speed to intercept the propagating

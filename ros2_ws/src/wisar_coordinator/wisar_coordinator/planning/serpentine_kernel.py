@@ -87,8 +87,8 @@ def _np_sum(a, lo, n):
 
 
 @njit(cache=True)
-def run_serpentines(flat, table, times, pcts, nb, t_step, p_step, lkp0, lkp1, sec, nsec, v, rad,
-                    kap, t_end, t_beg, prog, a, b, x_in, y_in, K, max_cycles):
+def run_serpentines(flat, table, times, pcts, nb, t_step, p_step, lkp0, lkp1, sec, nsec, v,
+                    rad, kap, t_end, t_beg, prog, a, b, x_in, y_in, K, max_cycles):
     """Fly every spec (see :func:`.plus.simulate_serpentines`): ``sec`` ``(L, S, 2)`` the
     sectors (``nsec`` of each used), the other inputs one value per spec, ``K`` the lane
     steps per sector.  Returns the rows ``(n, 6)`` (``t, x, y, theta, p, kind``) of all
@@ -139,8 +139,8 @@ def run_serpentines(flat, table, times, pcts, nb, t_step, p_step, lkp0, lkp1, se
                     for k in range(K + 1):
                         thg = lo + (hi - lo) * (k / K)
                         p = LP[k]
-                        r_new = max(_radius(flat, times, pcts, nb, dth, t_step, p_step, thg, t, p)
-                                    + d_p * ki * 2.0 * ri, 0.0)
+                        r_new = max(_radius(flat, times, pcts, nb, dth, t_step, p_step, thg,
+                                            t, p) + d_p * ki * 2.0 * ri, 0.0)
                         p_new = _percentile_at(table, times, pcts, nb, dth, t_step,
                                                thg % TWO_PI, r_new, t)
                         w[k] = abs(p_new - p) / ki
