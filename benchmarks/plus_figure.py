@@ -64,11 +64,11 @@ def table(by, bound) -> str:
             cells = [str(tot.get(m, '')) for m in ORDER]
             if paper is not None and plus is not None:
                 pp = paper.counts['total']['proposed'][paper.column(30.0, r)] * n / 1000.0
-                cells.append(f'{plus / pp:.2f} (paper {pp:.0f})')
+                cells.append(f'{plus / pp:.3f} (paper {pp:.0f})')
             else:
                 cells.append('')
             base = [tot[m] for m in ('am1', 'am2') if m in tot]
-            cells.append(f'{plus / max(base):.2f}' if plus is not None and base else '')
+            cells.append(f'{plus / max(base):.3f}' if plus is not None and base else '')
             b = bound.get((name, r))
             if b is not None:
                 cells.append(f"{b['bound'] * n:.0f}")
