@@ -949,13 +949,13 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
     ev = carried_samples(previous, curves, t0, t_end, terrain, o)
     info['samples'] = 'fresh' if ev is None else 'carried'
     past = None
+    t_from = sweeps_from(curves, previous, t0) if o.unfound_only else None
     if ev is not None:
         past = carried_history(previous, t0)
-    elif o.unfound_only and sweeps_from(curves, previous, t0) is not None:
+    elif t_from is not None:
         # A clue's fresh model: the samples' walks from the clue's time, to leave out those
         # the replaced plan swept since then.
-        ev, past = eval_set(scenario, curves, terrain, s,
-                            history_from_s=sweeps_from(curves, previous, t0))
+        ev, past = eval_set(scenario, curves, terrain, s, history_from_s=t_from)
     else:
         ev = eval_set(scenario, curves, terrain, s)
     if o.unfound_only and past is not None:
