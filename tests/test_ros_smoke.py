@@ -132,6 +132,36 @@ def test_stop_uses_sigint_first(tmp_path):
     assert child.returncode not in (None, -signal.SIGKILL, -signal.SIGTERM)
 
 
+def test_team_stop_waits_for_a_slow_clean_stop_then_escalates(tmp_path):
+    """The supervisor's stop (wisar_sim.team.stop_children): a node whose clean stop takes
+    3 s (a loaded machine: the team's stop was measured at 1 s on idle cores) ends on its
+    SIGINT; one that ignores SIGINT needs SIGTERM, one that ignores both SIGKILL; all reaped."""
+    from wisar_sim import team
+    ready = 'print("READY", flush=True)\ntime.sleep(600)\n'
+    codes = {
+        'slow': 'import signal, sys, time\n'
+                'def stop(*_):\n    time.sleep(3.0)\n    sys.exit(0)\n'
+                'signal.signal(signal.SIGINT, stop)\n' + ready,
+        'stubborn': 'import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n' + ready,
+        'deaf': 'import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+                'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n' + ready,
+    }
+    children = [team.Child(name, [sys.executable, '-c', code], tmp_path / f'{name}.log',
+                           dict(os.environ)) for name, code in codes.items()]
+    rosproc.wait_for(lambda: all('READY' in c.log_path.read_text() for c in children), 30,
+                     'the three children to start')
+    took = {}
+    used = team.stop_children(children, took=took)
+    assert used == {'slow': 'SIGINT', 'stubborn': 'SIGTERM', 'deaf': 'SIGKILL'}, (used, took)
+    assert [c.returncode for c in children] == [0, -signal.SIGTERM, -signal.SIGKILL]
+    assert all(not c.group_alive() for c in children)
+    # the grace grows with the processes that share the cores
+    assert team.sigint_grace_s(15, cores=2) == team.SIGINT_GRACE_S
+    assert team.sigint_grace_s(40, cores=2) == pytest.approx(40 * team.STOP_CPU_S / 2)
+    assert team.stop_budget_s(3, cores=2) == pytest.approx(
+        team.SIGINT_GRACE_S + team.SIGTERM_GRACE_S + team.SIGKILL_WAIT_S)
+
+
 def test_shm_janitor_removes_only_new_unused_fastdds_files():
     if not os.path.isdir('/dev/shm'):
         pytest.skip('no /dev/shm')

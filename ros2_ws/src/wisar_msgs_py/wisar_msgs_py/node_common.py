@@ -64,11 +64,11 @@ STALL_S = 1.0
 ACK_WAIT_S = 1.0
 #: Wall seconds a node process's teardown (destroying its nodes and their entities, the
 #: executor's and the context's shutdown) may take in all, from its start; past that the
-#: process exits with the run's status (0, 1 or 2) and a line on stderr, instead of waiting
-#: for the supervisor's SIGKILL (which comes ``SIGINT_GRACE_S + SIGTERM_GRACE_S`` = 3.5 s
-#: after its SIGINT).  Fast DDS has been seen to block in its shutdown for good (about once
-#: in ten fault-test runs); a normal teardown takes a few tenths.  A node that ends by itself
-#: gets :data:`ACK_WAIT_S` more.
+#: process exits with the run's status (0, 1 or 2) and a line on stderr, before the
+#: supervisor's SIGTERM (which comes ``SIGINT_GRACE_S`` = 5 s or more after its SIGINT).
+#: Fast DDS has been seen to block in its shutdown for good (about once in ten fault-test
+#: runs); a normal teardown takes a few tenths.  A node that ends by itself gets
+#: :data:`ACK_WAIT_S` more.
 TEARDOWN_S = 2.0
 #: If the teardown watchdog's Python thread cannot run by then (a middleware call that blocks
 #: while holding the interpreter lock), :class:`~wisar_msgs_py.native_exit.NativeExit` ends

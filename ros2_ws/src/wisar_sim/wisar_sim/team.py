@@ -15,7 +15,7 @@ When the search ends (its one ``search_end`` event, whose ``reason`` -- ``found`
 ``time_up`` -- the summary copies, and the world's exit) it stops the nodes, prints a short
 summary and writes the summary JSON (``--summary``).  On Ctrl-C or SIGTERM, or when the world
 fails, it stops every child it started: SIGINT to each group, then SIGTERM, then SIGKILL, all
-within :data:`STOP_BUDGET_S`, and reaps them all (no orphans, no zombies).  A failed run
+within :func:`stop_budget_s`, and reaps them all (no orphans, no zombies).  A failed run
 (status ``failed``) is told in one line on stderr that names the node and what happened: the
 exception and where it was raised, or the signal that killed it.  A vehicle that dies is not
 an error (the coordinator re-plans without it).
@@ -58,10 +58,18 @@ from wisar_msgs_py.scenario import ScenarioError, load_scenario
 from wisar_msgs_py.terrain import TerrainError
 
 PROG = 'run_team'
-#: Everything started is gone within this many seconds of a stop request.
-STOP_BUDGET_S = 4.5
-SIGINT_GRACE_S = 2.0
-SIGTERM_GRACE_S = 1.5
+#: How long (s) the nodes get after SIGINT to stop cleanly, at least: the time ros2 launch
+#: gives (its ``sigterm_timeout``).  A clean stop is mostly the middleware's: each process
+#: tells every peer its entities are gone, and the ones that stop last find the peers' shared-
+#: memory ports gone and make them again (measured: 0.15 s of CPU per node process, the whole
+#: team of 15 gone 1.0 s after SIGINT on two idle cores).  All the processes stop at once and
+#: share the cores, so a loaded machine needs more: see :func:`sigint_grace_s`.
+SIGINT_GRACE_S = 5.0
+#: CPU seconds a clean stop may take per process, about three times the measured cost.
+STOP_CPU_S = 0.5
+SIGTERM_GRACE_S = 2.0
+#: After SIGKILL, how long the stop waits for the groups to go before it reaps by blocking.
+SIGKILL_WAIT_S = 1.0
 #: After the last event of the search, how long the world gets to exit by itself.
 WORLD_EXIT_GRACE_S = 10.0
 
@@ -280,14 +288,29 @@ def live_groups(pgids) -> set:
     return alive
 
 
+def sigint_grace_s(processes: int, cores: int | None = None) -> float:
+    """Seconds that ``processes`` node processes stopping at once get after SIGINT before
+    SIGTERM: :data:`SIGINT_GRACE_S`, or :data:`STOP_CPU_S` for each process shared among the
+    ``cores`` (default: this machine's), whichever is longer."""
+    cores = max(1, int(cores or os.cpu_count() or 1))
+    return max(SIGINT_GRACE_S, STOP_CPU_S * int(processes) / cores)
+
+
+def stop_budget_s(processes: int, cores: int | None = None) -> float:
+    """The longest a stop of ``processes`` node processes can take: everything started is
+    gone within it."""
+    return sigint_grace_s(processes, cores) + SIGTERM_GRACE_S + SIGKILL_WAIT_S
+
+
 def stop_children(children, log=None, took=None) -> dict:
-    """SIGINT every live group, then SIGTERM, then SIGKILL; reap everyone.  Returns the last
-    signal each child needed (by name); ``took`` (a dict), if given, receives the seconds
-    each child took to be gone after the first signal."""
+    """SIGINT every live group, then SIGTERM after :func:`sigint_grace_s`, then SIGKILL
+    after :data:`SIGTERM_GRACE_S` more; reap everyone.  Returns the last signal each child
+    needed (by name); ``took`` (a dict), if given, receives the seconds each child took to be
+    gone after the first signal."""
     used = {}
     t0 = time.monotonic()
-    waves = ((signal.SIGINT, SIGINT_GRACE_S), (signal.SIGTERM, SIGTERM_GRACE_S),
-             (signal.SIGKILL, STOP_BUDGET_S - SIGINT_GRACE_S - SIGTERM_GRACE_S))
+    waves = ((signal.SIGINT, sigint_grace_s(len(children))),
+             (signal.SIGTERM, SIGTERM_GRACE_S), (signal.SIGKILL, SIGKILL_WAIT_S))
 
     def gone(cs):
         alive = live_groups(c.pid for c in cs)
