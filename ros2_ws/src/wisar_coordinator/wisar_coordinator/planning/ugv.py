@@ -200,14 +200,17 @@ class ApproachGrids:
 
 
 def _approach_window(curves, start, t0, pcts, speed):
+    """The grid window of a UGV's approaches from ``start`` at ``t0`` to the curves
+    ``pcts``: the LKP's disk out to the farthest of those curves at twice the UGV's rough
+    time to it, plus 600 s, and the start, with a 600 m margin.  All the curves at once
+    (elementwise radii, so the same window as one curve at a time)."""
     ops = ops_for(curves)
     th = TWO_PI * np.arange(72) / 72
-    r_out = 0.0
-    for p in np.atleast_1d(pcts):
-        d = float(np.max(ops.radius(th, np.full(72, t0), np.full(72, p))))
-        est = (d + math.hypot(start[0] - ops.lkp[0], start[1] - ops.lkp[1])) / speed
-        r_out = max(r_out, float(np.max(ops.radius(th, np.full(72, t0 + 2 * est + 600),
-                                                   np.full(72, p)))))
+    p = np.atleast_1d(np.asarray(pcts, float))[:, None]
+    d = ops.radius(th[None, :], np.full(p.shape, float(t0)), p).max(axis=1)
+    est = (d + math.hypot(start[0] - ops.lkp[0], start[1] - ops.lkp[1])) / speed
+    far = ops.radius(th[None, :], (float(t0) + 2 * est + 600)[:, None], p)
+    r_out = max(0.0, float(far.max(initial=0.0)))
     m = 600.0
     cx, cy = ops.lkp
     return (min(cx - r_out, start[0]) - m, max(cx + r_out, start[0]) + m,
