@@ -151,13 +151,16 @@ def live_group_members(pgid: int) -> List[int]:
     return members
 
 
-def stop_process_group(popen: subprocess.Popen, *, sigint_s: float = 3.0,
+def stop_process_group(popen: subprocess.Popen, *, sigint_s: float = 10.0,
                        sigterm_s: float = 2.0, sigkill_s: float = 3.0) -> str:
     """Stop the group led by ``popen`` (started with start_new_session=True) and reap it.
 
     Sends SIGINT, waits up to ``sigint_s`` for the whole group to go, then SIGTERM, then SIGKILL.
     Returns the name of the last signal that was needed ('' if the group was already gone).
-    AssertionError if processes of the group survive SIGKILL.
+    AssertionError if processes of the group survive SIGKILL.  The default ``sigint_s`` is
+    longer than run_team's own stop of its nodes (``wisar_sim.team.stop_budget_s``, 8 s for
+    a team of up to 20 processes on two cores), so that a run_team still running at a
+    test's end stops them itself rather than being killed in the middle.
     """
     pgid = popen.pid
     used = ''

@@ -160,6 +160,10 @@ def test_team_stop_waits_for_a_slow_clean_stop_then_escalates(tmp_path):
     assert team.sigint_grace_s(40, cores=2) == pytest.approx(40 * team.STOP_CPU_S / 2)
     assert team.stop_budget_s(3, cores=2) == pytest.approx(
         team.SIGINT_GRACE_S + team.SIGTERM_GRACE_S + team.SIGKILL_WAIT_S)
+    # the harness waits longer than that before it escalates on a run_team left running
+    import inspect
+    harness = inspect.signature(rosproc.stop_process_group).parameters['sigint_s'].default
+    assert harness > team.stop_budget_s(20, cores=2)
 
 
 def test_shm_janitor_removes_only_new_unused_fastdds_files():
