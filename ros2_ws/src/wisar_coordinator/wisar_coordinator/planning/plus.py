@@ -1112,10 +1112,18 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
             lanes.append((u, p, bb))
             ref.append(ci)
     if lanes:
-        rides = sketch_rides(curves, [u.start for u, _, _ in lanes], t0, t_end,
-                             [p for _, p, _ in lanes], [bb for _, _, bb in lanes],
-                             [u.speed_mps for u, _, _ in lanes], o.ugv_step_s)
-        gt = scorer.ugv_times(rides, [u.radius_m for u, _, _ in lanes])
+        # Candidates often share a UGV's slot (the same curve and join bearing): each ride
+        # is sketched and checked against the samples once (rides are independent, lane by
+        # lane, so the times are the same), and its column repeated.
+        first: dict = {}
+        col = np.array([first.setdefault((u.name, float(p), float(bb)), len(first))
+                        for u, p, bb in lanes])
+        uniq = [lanes[j] for j in np.unique(col, return_index=True)[1]]
+        rides_u = sketch_rides(curves, [u.start for u, _, _ in uniq], t0, t_end,
+                               [p for _, p, _ in uniq], [bb for _, _, bb in uniq],
+                               [u.speed_mps for u, _, _ in uniq], o.ugv_step_s)
+        gt = scorer.ugv_times(rides_u, [u.radius_m for u, _, _ in uniq])[:, col]
+        rides = [rides_u[c] for c in col]
         ref = np.asarray(ref)
     wsum = float(scorer.w.sum())
     for ci, c in enumerate(cands):
