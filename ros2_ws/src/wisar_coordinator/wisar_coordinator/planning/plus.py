@@ -681,6 +681,21 @@ def uav_centroid(traj: Trajectory, window_s: float):
     return goal
 
 
+def _memo_goal(goal):
+    """``goal`` remembered at each scalar time it is asked for: the closers of one UAV (up
+    to ``closers_per_uav`` UGVs, for every ``closing_s``) pursue it over the same time steps."""
+    seen: dict = {}
+
+    def at(t):
+        if np.ndim(t):
+            return goal(t)
+        key = float(t)
+        if key not in seen:
+            seen[key] = goal(key)
+        return seen[key].copy()
+    return at
+
+
 #: :func:`pursue` searches the grid up to this many times the straight-line travel time to
 #: its goal, plus :data:`PURSUE_LIMIT_EXTRA_S`, before it searches the whole window.
 PURSUE_LIMIT_FACTOR = 1.5
@@ -860,7 +875,7 @@ def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max
 
     base = scorer.ugv_times([trajectories[n] for n in names], [radius[n] for n in names])
     col = {n: j for j, n in enumerate(names)}
-    goals = {n: uav_centroid(trajectories[n], o.closer_window_s) for n in uavs}
+    goals = {n: _memo_goal(uav_centroid(trajectories[n], o.closer_window_s)) for n in uavs}
     rides = {}  # (UGV, UAV, t_c) -> the UGV's ride closing on the UAV, and its contact times
 
     def closing_ride(m, n, t_c):
