@@ -1130,10 +1130,15 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         # Candidates often share a UGV's slot (the same curve and join bearing): each ride
         # is sketched and checked against the samples once (rides are independent, lane by
         # lane, so the times are the same), and its column repeated.
-        first: dict = {}
-        col = np.array([first.setdefault((u.name, float(p), float(bb)), len(first))
-                        for u, p, bb in lanes])
-        uniq = [lanes[j] for j in np.unique(col, return_index=True)[1]]
+        index: dict = {}  # (UGV, curve, join bearing) -> its place in ``uniq``
+        uniq, col = [], []
+        for lane in lanes:
+            key = (lane[0].name, float(lane[1]), float(lane[2]))
+            if key not in index:
+                index[key] = len(uniq)
+                uniq.append(lane)
+            col.append(index[key])
+        col = np.asarray(col)
         rides_u = sketch_rides(curves, [u.start for u, _, _ in uniq], t0, t_end,
                                [p for _, p, _ in uniq], [bb for _, _, bb in uniq],
                                [u.speed_mps for u, _, _ in uniq], o.ugv_step_s)

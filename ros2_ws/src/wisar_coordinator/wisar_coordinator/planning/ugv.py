@@ -210,7 +210,7 @@ def _approach_window(curves, start, t0, pcts, speed):
     d = ops.radius(th[None, :], np.full(p.shape, float(t0)), p).max(axis=1)
     est = (d + math.hypot(start[0] - ops.lkp[0], start[1] - ops.lkp[1])) / speed
     far = ops.radius(th[None, :], (float(t0) + 2 * est + 600)[:, None], p)
-    r_out = max(0.0, float(far.max(initial=0.0)))
+    r_out = float(far.max(initial=0.0))
     m = 600.0
     cx, cy = ops.lkp
     return (min(cx - r_out, start[0]) - m, max(cx + r_out, start[0]) + m,
