@@ -709,3 +709,150 @@ def test_candidate_scoring_counts_the_late_finds_closers_confirm(curves):
         ref[i] = t_u[i] + 2.0 * np.hypot(*(g - pos)) / 5.0 + 60.0 <= 4600.0
     assert 20 < ref.sum() < late.sum()  # some confirmed, some too late
     assert np.mean(got[late] != ref[late]) < 0.03
+
+
+def test_shared_groups_split_the_circle_tightest_against_brute_force():
+    """UAVs grouped for fewer closing UGVs: contiguous in bearing, sizes within one, and the
+    least total angular span, against every placement of the cuts between neighbours."""
+    from wisar_coordinator.planning.plus import shared_groups
+
+    rng = np.random.default_rng(21)
+    for trial in range(60):
+        n = int(rng.integers(2, 8))
+        g = int(rng.integers(1, n + 1))
+        ang = rng.uniform(0.0, TWO_PI, n)
+        r = rng.uniform(500.0, 3000.0, n)
+        centre = (100.0, -50.0)
+        pts = np.stack([centre[0] + r * np.cos(ang), centre[1] + r * np.sin(ang)], axis=1)
+        got = shared_groups(pts, g, centre)
+        assert sorted(i for grp in got for i in grp) == list(range(n))
+        sizes = sorted(len(grp) for grp in got)
+        assert sizes[-1] - sizes[0] <= 1 and len(got) == g
+
+        def span(grp):
+            return sum(float(np.mod(ang[b] - ang[a], TWO_PI)) for a, b in zip(grp, grp[1:]))
+
+        # Brute force: the n gaps between neighbours in bearing; cutting g of them gives
+        # contiguous groups whose total span is the full turn less the cut gaps.
+        order = np.argsort(ang)
+        gaps = np.mod(np.roll(ang[order], -1) - ang[order], TWO_PI)  # after order[i]
+        if n == 1 or g == 1:
+            best = min(TWO_PI - gaps[i] for i in range(n))
+        else:
+            best = np.inf
+            for cuts in itertools.combinations(range(n), g):
+                lens = np.diff(np.append(cuts, cuts[0] + n))
+                if lens.max() - lens.min() <= 1:
+                    best = min(best, TWO_PI - gaps[list(cuts)].sum())
+        assert sum(span(grp) for grp in got) == pytest.approx(best, abs=1e-9)
+    with pytest.raises(ValueError, match='3 groups of 2 points'):
+        shared_groups(pts[:2], 3, centre)
+
+
+def _two_uav_team(curves):
+    """Two UAVs on neighbouring sectors of the 30-50 % band and samples still on it."""
+    rng = np.random.default_rng(8)
+    times = np.arange(3600.0, 4600.0 + 1e-9, 5.0)
+    th, p = rng.uniform(0.0, math.pi / 2, 400), rng.uniform(30.0, 50.0, 400)
+    xy = curves.point(th[:, None], times[None, :], p[:, None])
+    ev = EvalSet(times, xy, np.ones(xy.shape[:2], bool))
+    spec_b = dataclasses.replace(_spec(curves, n=2), sectors_rad=np.array(
+        [(TWO_PI / 8, 3 * TWO_PI / 16), (3 * TWO_PI / 16, TWO_PI / 4)]))
+    sims = simulate_serpentines(curves, [_spec(curves, n=2), spec_b])
+    return ev, {'uav_1': sims[0], 'uav_2': sims[1]}
+
+
+def test_fewer_ugvs_than_uavs_close_on_a_group_of_uavs(curves):
+    """One UGV for two UAVs far from it near the end: no closer per UAV is possible, so the
+    UGV closes on the pair (the mean of their centroids), chosen because on the samples it
+    confirms late finds that would otherwise come too late."""
+    from wisar_coordinator.planning.plus import _closers, pursue, uav_centroid
+    from wisar_coordinator.planning.ugv import UgvSpec
+
+    ev, sims = _two_uav_team(curves)
+    mid = np.mean([s.trajectory.position_at(4200.0) for s in sims.values()], axis=0)
+    far = tuple(mid * (1.0 + 1500.0 / np.hypot(*mid)))  # 1.5 km further out
+    ugvs = [UgvSpec('ugv_1', 5.0, 5.0, far)]
+    trajs = {n: s.trajectory for n, s in sims.items()}
+    trajs['ugv_1'] = Trajectory(np.array([3600.0, 4600.0]), np.array([far, far]))
+    o = PlusOptions(closing_s=(600.0, 900.0), closers_per_uav=(1,))
+    scorer = PlanScorer(ev, 4600.0)
+    out, rec = _closers(scorer, None, None, trajs, {'uav_1': 50.0, 'uav_2': 50.0},
+                        {'uav_1': 30.0, 'uav_2': 30.0}, 1.5, ugvs, 4600.0, o,
+                        centre=tuple(ops_for(curves).lkp))
+    assert [t.get('shared', False) for t in rec['tried']] == [False, True, True]
+    assert rec['chosen'] is not None and rec['chosen']['ugvs'] == {
+        'ugv_1': ['uav_1', 'uav_2']}
+    assert max(t['score'] for t in rec['tried'][1:]) > rec['tried'][0]['score']
+    t_c = 4600.0 - rec['chosen']['closing_s']
+    assert_allclose(out['ugv_1'].position_at(t_c - 1.0), far)
+    # Afterwards it pursues the pair's mean centroid: nearer it at the end than it was, and
+    # the very ride pursue() makes of that goal.
+    goal = [uav_centroid(trajs[n], 240.0) for n in ('uav_1', 'uav_2')]
+    mean_goal = np.mean([g(4600.0) for g in goal], axis=0)
+    assert np.hypot(*(out['ugv_1'].position_at(4600.0) - mean_goal)) < 0.5 * np.hypot(
+        *(np.asarray(far) - mean_goal))
+    ref = pursue(None, far, t_c, 4600.0, 5.0, lambda t: np.mean([g(t) for g in goal], axis=0),
+                 step_s=o.ugv_step_s)
+    ts = np.linspace(t_c, 4600.0, 37)
+    assert_allclose(out['ugv_1'].position_at(ts), ref.position_at(ts), atol=1e-6)
+    assert out['uav_1'] is trajs['uav_1']
+
+
+def test_shared_closers_go_to_the_groups_they_reach_soonest(curves):
+    """Three UAVs (two neighbours and one across the circle) and two UGVs, one near each
+    side: the neighbours form one group, and each UGV closes on the group beside it."""
+    from wisar_coordinator.planning.plus import _closers
+    from wisar_coordinator.planning.ugv import UgvSpec
+
+    ev, sims = _two_uav_team(curves)
+    spec_c = dataclasses.replace(_spec(curves, n=2), sectors_rad=np.array(
+        [(math.pi, 9 * math.pi / 8), (9 * math.pi / 8, 5 * math.pi / 4)]))
+    sims['uav_3'] = simulate_serpentines(curves, [spec_c])[0]
+    rng = np.random.default_rng(3)
+    th, p = rng.uniform(math.pi, 5 * math.pi / 4, 200), rng.uniform(30.0, 50.0, 200)
+    xy = np.concatenate([ev.xy, curves.point(th[:, None], ev.times[None, :], p[:, None])])
+    ev = EvalSet(ev.times, xy, np.ones(xy.shape[:2], bool))
+
+    def beyond(names):
+        m = np.mean([sims[n].trajectory.position_at(4200.0) for n in names], axis=0)
+        return tuple(m * (1.0 + 1500.0 / np.hypot(*m)))
+    starts = {'ugv_a': beyond(['uav_3']), 'ugv_b': beyond(['uav_1', 'uav_2'])}
+    ugvs = [UgvSpec(n, 5.0, 5.0, xy0) for n, xy0 in starts.items()]
+    trajs = {n: s.trajectory for n, s in sims.items()}
+    for n, xy0 in starts.items():
+        trajs[n] = Trajectory(np.array([3600.0, 4600.0]), np.array([xy0, xy0]))
+    o = PlusOptions(closing_s=(600.0,), closers_per_uav=(1,))
+    _, rec = _closers(PlanScorer(ev, 4600.0), None, None, trajs,
+                      {n: 50.0 for n in sims}, {n: 30.0 for n in sims}, 1.5, ugvs, 4600.0,
+                      o, centre=tuple(ops_for(curves).lkp))
+    assert rec['chosen'] is not None
+    assert rec['chosen']['ugvs'] == {'ugv_a': ['uav_3'], 'ugv_b': ['uav_1', 'uav_2']}
+
+
+def test_candidate_scoring_of_shared_closers_uses_the_group_centroid(curves):
+    """With one UGV for two UAVs, a late UAV find counts when a UGV at the mean of the two
+    UAVs' centroids could reach it by the end: against that rule from 1 s samplings."""
+    from wisar_coordinator.planning.plus import _closer_confirms
+
+    ev, sims = _two_uav_team(curves)
+    scorer = PlanScorer(ev, 4600.0)
+    each = {n: scorer.uav_times(s.trajectory, 30.0, 50.0, 1.5) for n, s in sims.items()}
+    t_u = np.minimum(each['uav_1'], each['uav_2'])
+    cand = {'sims': sims, 'uav_t': t_u, 'uav_each': each}
+    lkp = tuple(ops_for(curves).lkp)
+    got = _closer_confirms(scorer, cand, 600.0, 240.0, 5.0, n_ugvs=1, centre=lkp)
+    own = _closer_confirms(scorer, cand, 600.0, 240.0, 5.0, n_ugvs=2, centre=lkp)
+    late = np.isfinite(t_u) & (t_u >= 4000.0)
+    assert not got[~late].any()
+    ref = np.zeros_like(got)
+    for i in np.flatnonzero(late):
+        ts = np.minimum(t_u[i] + np.arange(0.0, 240.0 + 1e-9, 1.0), 4600.0)
+        g = np.mean([s.trajectory.position_at(ts).mean(axis=0) for s in sims.values()],
+                    axis=0)
+        pos = np.array([np.interp(t_u[i], ev.times, ev.xy[i, :, k]) for k in (0, 1)])
+        ref[i] = t_u[i] + 2.0 * np.hypot(*(g - pos)) / 5.0 + 60.0 <= 4600.0
+    assert 10 < ref.sum() < late.sum()
+    assert np.mean(got[late] != ref[late]) < 0.03
+    # A UGV per UAV (at its own centroid) confirms more of them than one for the pair.
+    assert own.sum() > got.sum()

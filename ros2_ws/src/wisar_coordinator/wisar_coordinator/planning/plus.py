@@ -837,35 +837,82 @@ def uav_groups(curves, uavs, positions, t0_s: float, a_pct: float, n_sectors: in
 # ---------------------------------------------------------------------------------------------
 # The planner
 
-def _closer_confirms(scorer, cand, closing_s, window_s, ugv_speed):
+def _closer_confirms(scorer, cand, closing_s, window_s, ugv_speed, n_ugvs=None,
+                     centre=(0.0, 0.0)):
     """``(N,)`` bool: samples a UAV of candidate ``cand`` (its ``sims`` and per-UAV first
     sightings ``uav_each``) sees first within ``closing_s`` of the end that a UGV at that
-    UAV's :func:`uav_centroid` would confirm by the end."""
+    UAV's :func:`uav_centroid` would confirm by the end.  With ``n_ugvs`` fewer than the
+    UAVs, the UGV is at the mean of the centroids of the UAV's group
+    (:func:`shared_groups` of the UAVs where they are ``closing_s`` before the end, about
+    ``centre``), as the shared closers of :func:`_closers` are."""
     t_end = scorer.t_end
     out = np.zeros(scorer.ev.n, bool)
     late = np.isfinite(cand['uav_t']) & (cand['uav_t'] >= t_end - closing_s) & (
         cand['uav_t'] <= t_end)
     if not late.any():
         return out
+    goal = {n: uav_centroid(sim.trajectory, window_s) for n, sim in cand['sims'].items()}
+    group = {n: (n,) for n in goal}
+    if n_ugvs is not None and 0 < n_ugvs < len(goal):
+        names = list(goal)
+        t_c = t_end - closing_s
+        for g in shared_groups([goal[n](t_c) for n in names], n_ugvs, centre):
+            for i in g:
+                group[names[i]] = tuple(names[j] for j in g)
     for n, sim in cand['sims'].items():
         tu = cand['uav_each'][n]
         i = np.flatnonzero(late & (tu <= cand['uav_t'] + 1e-9))
         if i.size == 0:
             continue
         ta = tu[i]
-        g = uav_centroid(sim.trajectory, window_s)(ta)
+        g = np.mean([goal[m](ta) for m in group[n]], axis=0)
         pos = scorer._sample_at(i, ta)
         d = np.hypot(*(g - pos).T) / float(ugv_speed)
         out[i] |= scorer.confirmable(i, ta, scorer.eta_factor * d + scorer.eta_extra_s)
     return out
 
 
+def shared_groups(points, n_groups: int, centre) -> list[list[int]]:
+    """Indices of ``points`` (UAV positions) in ``n_groups`` contiguous groups by bearing
+    about ``centre``, as equal in size as can be (sizes differ by at most one): of the
+    splits of the circular order, the one whose groups span the least total angle (each
+    group from its first member to its last, counter-clockwise; ties: the first found)."""
+    import itertools
+
+    pts = np.asarray(points, float).reshape(-1, 2)
+    ang = np.mod(np.arctan2(pts[:, 1] - centre[1], pts[:, 0] - centre[0]), TWO_PI)
+    order = np.argsort(ang, kind='stable')
+    n = order.size
+    if not 1 <= n_groups <= n:
+        raise ValueError(f'shared_groups: {n_groups} groups of {n} points')
+    q, extra = divmod(n, n_groups)
+    best = None
+    for big in itertools.combinations(range(n_groups), extra):
+        sizes = [q + (j in big) for j in range(n_groups)]
+        for r in range(n):
+            seq = np.roll(order, -r)
+            groups, span, k = [], 0.0, 0
+            for size in sizes:
+                g = seq[k:k + size]
+                k += size
+                span += float(np.mod(ang[g[-1]] - ang[g[0]], TWO_PI))
+                groups.append([int(i) for i in g])
+            if best is None or span < best[0] - 1e-12:
+                best = (span, groups)
+    return best[1]
+
+
 def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max, ugvs,
-             t_end, o):
+             t_end, o, centre=(0.0, 0.0)):
     """UGVs that leave their curves ``closing_s`` before the end and stay near a UAV
     (:func:`pursue` of :func:`uav_centroid`), so that its last finds are confirmed in time.
     Among ``closing_s`` x ``closers_per_uav`` (and none), the choice that finds the most
-    model samples.  Returns the trajectories and a record of the choice."""
+    model samples.  A team with fewer UGVs than UAVs also tries, for every ``closing_s``,
+    each UGV closing on a group of neighbouring UAVs (:func:`shared_groups` about
+    ``centre``, the LKP): the mean of their centroids, the UGVs matched to the groups by the
+    least total time to get there.  Returns the trajectories and a record of the choice."""
+    from scipy.optimize import linear_sum_assignment
+
     uavs = list(uav_speeds)
     t_u = np.min(np.stack([scorer.uav_times(trajectories[n], uav_radii[n], uav_speeds[n],
                                             vt_max) for n in uavs]), axis=0)
@@ -876,16 +923,26 @@ def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max
     base = scorer.ugv_times([trajectories[n] for n in names], [radius[n] for n in names])
     col = {n: j for j, n in enumerate(names)}
     goals = {n: _memo_goal(uav_centroid(trajectories[n], o.closer_window_s)) for n in uavs}
-    rides = {}  # (UGV, UAV, t_c) -> the UGV's ride closing on the UAV, and its contact times
+    rides = {}  # (UGV, UAV or UAVs, t_c) -> the UGV's closing ride, and its contact times
+
+    def group_goal(members):
+        """The goal of a UGV closing on several UAVs: the mean of their goals."""
+        key = tuple(members)
+        if key not in goals:
+            parts = [goals[n] for n in members]
+            goals[key] = _memo_goal(lambda t: np.mean([g(t) for g in parts], axis=0))
+        return goals[key]
 
     def closing_ride(m, n, t_c):
-        """UGV ``m``'s ride with a tail from ``t_c`` on that follows UAV ``n``, and the
-        first time it meets each sample (each UGV's contacts are its own, so the same
-        closer of another option is not planned and checked again)."""
+        """UGV ``m``'s ride with a tail from ``t_c`` on that follows UAV ``n`` (a name, or a
+        tuple of names: their mean), and the first time it meets each sample (each UGV's
+        contacts are its own, so the same closer of another option is not planned and
+        checked again)."""
         key = (m, n, t_c)
         if key not in rides:
             tail = pursue(terrain, trajectories[m].position_at(t_c), t_c, t_end, speed[m],
-                          goals[n], step_s=o.ugv_step_s, grids=grids)
+                          group_goal(n) if isinstance(n, tuple) else goals[n],
+                          step_s=o.ugv_step_s, grids=grids)
             head = trajectories[m]
             keep = head.t < t_c - 1e-9
             tr = Trajectory(np.concatenate([head.t[keep], tail.t]),
@@ -923,6 +980,24 @@ def _closers(scorer, terrain, grids, trajectories, uav_speeds, uav_radii, vt_max
             if sc > best[0]:
                 best = (sc, {'closing_s': float(tc), 'per_uav': int(k),
                              'ugvs': dict(chosen)}, trs)
+        if 0 < len(names) < len(uavs):
+            # Fewer UGVs than UAVs: each UGV closes on a group of neighbouring UAVs.
+            groups = [tuple(uavs[i] for i in g) for g in shared_groups(
+                [goals[n](t_c) for n in uavs], len(names), centre)]
+            cost = np.array([[math.hypot(*(trajectories[m].position_at(t_c)
+                                           - group_goal(g)(t_c))) / speed[m]
+                              for g in groups] for m in names])
+            rows, cols = linear_sum_assignment(cost)
+            chosen = {names[r]: groups[c] for r, c in zip(rows, cols)}
+            trs, gt = dict(trajectories), base.copy()
+            for m, g in chosen.items():
+                trs[m], gt[:, col[m]] = closing_ride(m, g, t_c)
+            sc = score(trs, gt)
+            tried.append({'closing_s': float(tc), 'per_uav': 0, 'shared': True,
+                          'score': round(sc, 4)})
+            if sc > best[0]:
+                best = (sc, {'closing_s': float(tc), 'per_uav': 0,
+                             'ugvs': {m: list(g) for m, g in chosen.items()}}, trs)
     return best[2], {'chosen': best[1], 'tried': tried}
 
 
@@ -1151,12 +1226,13 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
             cols = np.flatnonzero(ref == ci)
             c['found'] = scorer.team_found(c['uav_t'], gt[:, cols], [rides[j] for j in cols],
                                            [lanes[j][0].speed_mps for j in cols])
-            if c['sims'] and len(ugvs) >= len(uavs) and o.closing_s:
+            if c['sims'] and o.closing_s:
                 # The closers the final plan may add (_closers): a UAV's late find counts
-                # when a UGV at the UAV's centroid would confirm it.
+                # when a UGV at the UAV's centroid (or its group's) would confirm it.
                 c['found'] |= _closer_confirms(scorer, c, max(o.closing_s),
                                                o.closer_window_s,
-                                               min(u.speed_mps for u in ugvs))
+                                               min(u.speed_mps for u in ugvs),
+                                               n_ugvs=len(ugvs), centre=ops_for(curves).lkp)
         else:
             c['found'] = c['uav_t'] <= t_end
         c['score'] = float(np.sum(scorer.w * c['found']) / wsum)
@@ -1207,7 +1283,8 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         if best['sims'] and ok:
             trajectories, info['closers'] = _closers(
                 scorer, terrain, grids, trajectories, {n: spd[n] for n in best['sims']},
-                {n: rad[n] for n in best['sims']}, vt_max, ugvs, t_end, o)
+                {n: rad[n] for n in best['sims']}, vt_max, ugvs, t_end, o,
+                centre=ops_for(curves).lkp)
     info['timings_s']['final'] = time.perf_counter() - t3
     info['timings_s']['total'] = time.perf_counter() - clock
     if best['a'] is not None:
