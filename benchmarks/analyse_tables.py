@@ -37,10 +37,14 @@ def analyse(out_dir: Path) -> list[dict]:
                 int(row['target'])] = row['how']
     n = res['targets']
     seeds = [np.random.SeedSequence(res['seed'], spawn_key=(i,)) for i in range(n)]
+    # The scenario as the comparison loaded it (older results name a shipped one only).
+    source = res.get('source', res['scenario'])
+    if res.get('settings'):
+        source = tasks.ScenarioRef.of(source, res['settings'])
     rows = []
     for run in res['runs']:
         m, r = run['method'], float(run['ugv_radius_m'])
-        ctx = tasks.mission_context(res['scenario'], r, m)
+        ctx = tasks.mission_context(source, r, m)
         plan = tasks.team_plan(ctx, tasks.method_base(m))
         P = plan_samples(ctx, plan)
         paths = batch_target_paths(ctx, seeds)[:, 0]  # the true target of each mission

@@ -165,7 +165,8 @@ def test_outputs_json_csv_png(tmp_path):
     table = paper.paper_table(sc)
     paths = compare.write_outputs(res, tmp_path, table=table, task_results=tr)
     doc = json.loads(paths['json'].read_text())
-    assert set(doc) == {'scenario', 'targets', 'seed', 'wall_s', 'runs'}
+    assert set(doc) == {'scenario', 'source', 'settings', 'targets', 'seed', 'wall_s', 'runs'}
+    assert (doc['source'], doc['settings']) == ('table1', [])
     assert doc['runs'] == res['runs']
     for row in doc['runs']:
         assert set(row) == {'method', 'uav_radius_m', 'ugv_radius_m', 'uav_then_ugv',
@@ -181,6 +182,24 @@ def test_outputs_json_csv_png(tmp_path):
     assert sum(m['how'] == 'uav_then_ugv' for m in missions) == sum(
         r['uav_then_ugv'] for r in res['runs'])
     assert paths['png'].read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_results_name_a_file_scenario_and_its_settings_so_it_loads_again(tmp_path):
+    from wisar_sim import tasks
+    path = tmp_path / 'mine.yaml'
+    path.write_text(_shipped_text('table1'))
+    ref = tasks.ScenarioRef.of(str(path), [('team.ugvs.count', 4)])
+    res, _ = compare.run_comparison(ref, targets=4, seed=2, run_fn=fake_run, progress=False,
+                                    methods=('am1',))
+    assert res['source'] == str(path.resolve())
+    assert res['settings'] == [['team.ugvs.count', 4]]
+    again = tasks.load_source(tasks.ScenarioRef.of(res['source'], res['settings']))
+    assert again.name == 'table1' and len(again.team.vehicles) == 1 + 4
+
+
+def _shipped_text(name):
+    from wisar_msgs_py.scenario import scenario_text
+    return scenario_text(name)[0]
 
 
 def test_table_puts_ours_beside_the_papers():

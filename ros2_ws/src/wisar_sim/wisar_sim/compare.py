@@ -306,9 +306,15 @@ class Comparison:
         return sum(t.size for t in self.tasks)
 
     def document(self, task_results: list[dict], wall_s: float) -> dict:
-        """The ``results.json`` document of the finished comparison."""
+        """The ``results.json`` document of the finished comparison.  ``source``: where the
+        scenario came from (a shipped name or an absolute path, and ``settings``, the dotted
+        keys set on it), so that the same scenario can be loaded again from the record."""
+        src = self.source
         return {
             'scenario': self.scenario.name,
+            'source': src.base if isinstance(src, ScenarioRef) else str(src),
+            'settings': [list(kv) for kv in src.values()] if isinstance(src, ScenarioRef)
+            else [],
             'targets': self.targets,
             'seed': self.seed,
             'wall_s': round(wall_s, 3),
