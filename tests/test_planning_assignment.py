@@ -112,3 +112,19 @@ def test_enumerated_bottleneck_batch_equals_the_threshold_algorithm():
         bottleneck_columns(np.zeros((1, 7, 7)))
     with pytest.raises(ValueError, match='NaN'):
         bottleneck_columns(np.full((1, 2, 2), np.nan))
+
+
+def test_enumerated_bottleneck_in_chunks_equals_one_batch(monkeypatch):
+    """A batch larger than a chunk is solved chunk by chunk: the same columns, bit for bit,
+    as all its matrices enumerated at once, ties and forbidden pairs included."""
+    from wisar_coordinator.planning import assignment
+
+    rng = np.random.default_rng(11)
+    batch = rng.uniform(0.0, 900.0, (3 * assignment.BOTTLENECK_CHUNK + 5, 5, 5))
+    batch[::7] = rng.integers(0, 3, batch[::7].shape)
+    batch[rng.uniform(size=batch.shape) < 0.1] = np.inf
+    batch[::9, 0, :] = np.inf  # no assignment at all
+    chunked = bottleneck_columns(batch)
+    monkeypatch.setattr(assignment, 'BOTTLENECK_CHUNK', batch.shape[0])
+    np.testing.assert_array_equal(chunked, bottleneck_columns(batch))
+    assert (chunked == -1).any() and (chunked >= 0).any()

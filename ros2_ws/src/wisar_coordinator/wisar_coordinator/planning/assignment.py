@@ -125,6 +125,9 @@ def bottleneck_assignment(cost) -> AssignmentResult:
 #: assignments each).
 ENUMERATE_MAX = 6
 
+#: Matrices :func:`bottleneck_columns` enumerates at once.
+BOTTLENECK_CHUNK = 128
+
 
 def bottleneck_columns(costs) -> np.ndarray:
     """:func:`bottleneck_assignment` of each of a batch of small square cost matrices
@@ -144,6 +147,18 @@ def bottleneck_columns(costs) -> np.ndarray:
     if n == 0:
         return np.zeros((B, 0), np.intp)
     perms = np.array(list(itertools.permutations(range(n))), np.intp)  # (P, n)
+    if B > BOTTLENECK_CHUNK:
+        # Each matrix is solved on its own; in chunks, the (chunk, n!, n) work arrays stay
+        # small enough for the cache (a third of the time for 2000 matrices of six).
+        return np.concatenate([_bottleneck_enumerated(c[i:i + BOTTLENECK_CHUNK], perms)
+                               for i in range(0, B, BOTTLENECK_CHUNK)])
+    return _bottleneck_enumerated(c, perms)
+
+
+def _bottleneck_enumerated(c, perms) -> np.ndarray:
+    """:func:`bottleneck_columns` of the matrices ``c`` ``(B, n, n)`` over the assignments
+    ``perms`` ``(n!, n)``."""
+    n = c.shape[1]
     rows = np.arange(n)
     vals = c[:, rows[None, :], perms]  # (B, P, n): row i's cost in column perms[p, i]
     worst = vals.max(axis=2)  # (B, P)
