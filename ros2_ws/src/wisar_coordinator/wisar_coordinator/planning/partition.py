@@ -301,7 +301,14 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         todo = [b for b in dict.fromkeys(bp_lists) if b not in owners]
         if len(todo) < 2 or M > ENUMERATE_MAX or len(classes) == 1:
             return
-        cols = bottleneck_columns(np.stack([transit_costs(b) for b in todo]))
+        # transit_costs of every split at once: each UAV's time to each range start
+        # (the same values), gathered for the splits' starts.
+        starts = sorted({b[m] for b in todo for m in range(M)})
+        at = {a: k for k, a in enumerate(starts)}
+        V = np.array([[sw._transit(label[i], a)[0] - t_start_s for a in starts]
+                      for i in range(M)])
+        idx = np.array([[at[b[m]] for m in range(M)] for b in todo])  # (splits, ranges)
+        cols = bottleneck_columns(V[:, idx].transpose(1, 0, 2))
         for b, col in zip(todo, cols):
             owners[b] = owner_of(enumerate(col) if col[0] >= 0 else ())
 
