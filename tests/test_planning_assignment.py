@@ -69,14 +69,14 @@ def test_min_time_equals_brute_force():
         assert res.total == pytest.approx(_brute(c, lambda v: v.sum()))
 
 
-def test_enumerated_bottleneck_batch_equals_the_threshold_algorithm():
-    """The partition's batch of small square assignments, by enumeration, gives
+def test_batched_bottleneck_equals_the_threshold_algorithm():
+    """The partition's batch of small square assignments, solved at once, gives
     bottleneck_assignment's answer matrix by matrix: on random costs the same columns; with
     many ties (small integers) or rows repeated (UAVs of one class) the same bottleneck and
     the same least total, and the same columns wherever that optimum is unique; forbidden
     pairs (inf), and -1 where no assignment avoids them."""
     rng = np.random.default_rng(7)
-    for n in range(1, 7):
+    for n in range(1, 9):
         smooth = rng.uniform(0.0, 900.0, (60, n, n))
         ties = rng.integers(0, 4, (60, n, n)).astype(float)
         classes = rng.uniform(0.0, 900.0, (60, n, n))
@@ -109,22 +109,22 @@ def test_enumerated_bottleneck_batch_equals_the_threshold_algorithm():
     # ties go to the identity
     np.testing.assert_array_equal(bottleneck_columns(np.ones((1, 4, 4)))[0], np.arange(4))
     with pytest.raises(ValueError, match='costs: must be'):
-        bottleneck_columns(np.zeros((1, 7, 7)))
+        bottleneck_columns(np.zeros((1, 11, 11)))
     with pytest.raises(ValueError, match='NaN'):
         bottleneck_columns(np.full((1, 2, 2), np.nan))
 
 
-def test_enumerated_bottleneck_in_chunks_equals_one_batch(monkeypatch):
+def test_batched_bottleneck_in_chunks_equals_one_batch(monkeypatch):
     """A batch larger than a chunk is solved chunk by chunk: the same columns, bit for bit,
-    as all its matrices enumerated at once, ties and forbidden pairs included."""
+    as all its matrices solved at once, ties and forbidden pairs included."""
     from wisar_coordinator.planning import assignment
 
     rng = np.random.default_rng(11)
-    batch = rng.uniform(0.0, 900.0, (3 * assignment.BOTTLENECK_CHUNK + 5, 5, 5))
+    batch = rng.uniform(0.0, 900.0, (3 * (assignment.BOTTLENECK_CHUNK >> 5) + 5, 5, 5))
     batch[::7] = rng.integers(0, 3, batch[::7].shape)
     batch[rng.uniform(size=batch.shape) < 0.1] = np.inf
     batch[::9, 0, :] = np.inf  # no assignment at all
     chunked = bottleneck_columns(batch)
-    monkeypatch.setattr(assignment, 'BOTTLENECK_CHUNK', batch.shape[0])
+    monkeypatch.setattr(assignment, 'BOTTLENECK_CHUNK', batch.shape[0] << 5)
     np.testing.assert_array_equal(chunked, bottleneck_columns(batch))
     assert (chunked == -1).any() and (chunked >= 0).any()

@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,57 +120,91 @@ def bottleneck_assignment(cost) -> AssignmentResult:
                             float(c[rows, cols].sum()))
 
 
-#: Largest size of the square matrices :func:`bottleneck_columns` enumerates (6! = 720
-#: assignments each).
-ENUMERATE_MAX = 6
+#: Largest size of the square matrices :func:`bottleneck_columns` solves in a batch (its
+#: dynamic programme keeps a value for each of the 2^n subsets of columns).
+BOTTLENECK_BATCH_MAX = 10
 
-#: Matrices :func:`bottleneck_columns` enumerates at once.
-BOTTLENECK_CHUNK = 128
+#: Values (subsets x matrices) of one chunk of :func:`bottleneck_columns`' programme.
+BOTTLENECK_CHUNK = 1 << 19
 
 
 def bottleneck_columns(costs) -> np.ndarray:
     """:func:`bottleneck_assignment` of each of a batch of small square cost matrices
-    ``costs`` ``(B, n, n)``, ``n <= ENUMERATE_MAX``, by enumerating the ``n!`` assignments
-    at once: the column of each row ``(B, n)``, or -1 in every row of a matrix with no
-    feasible assignment.  The same rule: the smallest bottleneck, then the least total of
-    the costs plus the same small penalty for every row not given its own column (the
-    identity wins ties).  Only assignments whose totals tie to the last bit may come out
-    otherwise (an exact tie, which the penalty leaves only between rows with equal costs)."""
+    ``costs`` ``(B, n, n)``, ``n <= BOTTLENECK_BATCH_MAX``, all at once: the column of each row
+    ``(B, n)``, or -1 in every row of a matrix with no feasible assignment.  The same rule:
+    the smallest bottleneck, then the least total of the costs plus the same small penalty
+    for every row not given its own column (the identity wins ties).  Only assignments
+    whose totals tie to the last bit may come out otherwise (an exact tie, which the penalty
+    leaves only between rows with equal costs).
+
+    A dynamic programme over the subsets of columns, row by row, vectorised over the batch:
+    the least bottleneck of the first ``k`` rows on each ``k``-subset (exact: minima and
+    maxima only), then, with that threshold, the least total, and the assignment traced
+    back from the full set.  ``n 2^(n-1)`` steps instead of the ``n!`` assignments."""
     c = np.asarray(costs, dtype=float)
-    if c.ndim != 3 or c.shape[1] != c.shape[2] or c.shape[1] > ENUMERATE_MAX:
-        raise ValueError(f'costs: must be (B, n, n) with n <= {ENUMERATE_MAX}, got shape '
+    if c.ndim != 3 or c.shape[1] != c.shape[2] or c.shape[1] > BOTTLENECK_BATCH_MAX:
+        raise ValueError(f'costs: must be (B, n, n) with n <= {BOTTLENECK_BATCH_MAX}, got shape '
                          f'{c.shape}')
     if np.isnan(c).any():
         raise ValueError('cost: contains NaN')
     B, n, _ = c.shape
     if n == 0:
         return np.zeros((B, 0), np.intp)
-    perms = np.array(list(itertools.permutations(range(n))), np.intp)  # (P, n)
-    if B > BOTTLENECK_CHUNK:
-        # Each matrix is solved on its own; in chunks, the (chunk, n!, n) work arrays stay
-        # small enough for the cache (a third of the time for 2000 matrices of six).
-        return np.concatenate([_bottleneck_enumerated(c[i:i + BOTTLENECK_CHUNK], perms)
-                               for i in range(0, B, BOTTLENECK_CHUNK)])
-    return _bottleneck_enumerated(c, perms)
+    steps = _subset_steps(n)
+    chunk = max(1, BOTTLENECK_CHUNK >> n)
+    return np.concatenate([_bottleneck_dp(c[i:i + chunk], steps)
+                           for i in range(0, B, chunk)]) if B else np.zeros((0, n), np.intp)
 
 
-def _bottleneck_enumerated(c, perms) -> np.ndarray:
-    """:func:`bottleneck_columns` of the matrices ``c`` ``(B, n, n)`` over the assignments
-    ``perms`` ``(n!, n)``."""
-    n = c.shape[1]
-    rows = np.arange(n)
-    vals = c[:, rows[None, :], perms]  # (B, P, n): row i's cost in column perms[p, i]
-    worst = vals.max(axis=2)  # (B, P)
-    thr = worst.min(axis=1)  # (B,)
+def _subset_steps(n: int) -> list:
+    """``(subset, row, [(column, subset without it), ...])`` for every non-empty subset of
+    ``n`` columns, smaller subsets first: the row is the subset's size less one."""
+    out = []
+    for mask in range(1, 1 << n):
+        js = [j for j in range(n) if mask >> j & 1]
+        out.append((mask, len(js) - 1, [(j, mask ^ (1 << j)) for j in js]))
+    return out
+
+
+def _bottleneck_dp(c, steps) -> np.ndarray:
+    """:func:`bottleneck_columns` of the matrices ``c`` ``(B, n, n)``."""
+    B, n, _ = c.shape
+    full = (1 << n) - 1
+    bn = np.empty((full + 1, B))
+    bn[0] = -np.inf
+    for mask, k, parts in steps:
+        best = None
+        for j, rest in parts:
+            v = np.maximum(bn[rest], c[:, k, j])
+            best = v if best is None else np.minimum(best, v)
+        bn[mask] = best
+    thr = bn[full]
     finite = np.isfinite(c)
     scale = np.maximum(np.where(finite, np.abs(c), 0.0).max(axis=(1, 2)), 1.0)
     eps = 1e-9 * scale / n
-    off = (perms != rows[None, :]).sum(axis=1)  # rows not in their own column
-    total = vals.sum(axis=2) + eps[:, None] * off[None, :]
-    total = np.where(worst <= thr[:, None], total, np.inf)
-    best = perms[np.argmin(total, axis=1)]  # (B, n)
-    best[~np.isfinite(thr)] = -1
-    return best
+    w = (np.where(c <= thr[:, None, None], c, np.inf)
+         + eps[:, None, None] * (1.0 - np.eye(n))[None])
+    tot = np.empty((full + 1, B))
+    tot[0] = 0.0
+    arg = np.zeros((full + 1, B), np.int8)
+    for mask, k, parts in steps:
+        t = np.full(B, np.inf)
+        a = np.zeros(B, np.int8)
+        for j, rest in parts:
+            v = tot[rest] + w[:, k, j]
+            better = v < t
+            t = np.where(better, v, t)
+            a[better] = j
+        tot[mask], arg[mask] = t, a
+    cols = np.empty((B, n), np.intp)
+    m = np.full(B, full)
+    b = np.arange(B)
+    for k in range(n - 1, -1, -1):
+        j = arg[m, b].astype(np.intp)
+        cols[:, k] = j
+        m = m ^ (1 << j)
+    cols[~np.isfinite(thr)] = -1
+    return cols
 
 
 def min_time_assignment(cost) -> AssignmentResult:

@@ -49,7 +49,7 @@ import numpy as np
 
 from wisar_msgs_py.types import Trajectory
 
-from .assignment import ENUMERATE_MAX, bottleneck_assignment, bottleneck_columns
+from .assignment import BOTTLENECK_BATCH_MAX, bottleneck_assignment, bottleneck_columns
 from .uav_range import (EffortMap, LaneSpec, estimate_C, simulate_lanes, skip_bands,
                         strictly_timed, transit)
 
@@ -296,10 +296,10 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         return tuple(label[i] for i in owners[bps])
 
     def assign_batch(bp_lists):
-        """:func:`bottleneck_seq`'s assignments of many splits at once, by enumeration
-        (:func:`.assignment.bottleneck_columns`) for a few UAVs of more than one class."""
+        """:func:`bottleneck_seq`'s assignments of many splits at once, solved together
+        (:func:`.assignment.bottleneck_columns`) for up to ten UAVs of more than one class."""
         todo = [b for b in dict.fromkeys(bp_lists) if b not in owners]
-        if len(todo) < 2 or M > ENUMERATE_MAX or len(classes) == 1:
+        if len(todo) < 2 or M > BOTTLENECK_BATCH_MAX or len(classes) == 1:
             return
         # transit_costs of every split at once: each UAV's time to each range start
         # (the same values), gathered for the splits' starts.
