@@ -299,7 +299,9 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         """:func:`bottleneck_seq`'s assignments of many splits at once, solved together
         (:func:`.assignment.bottleneck_columns`) for up to ten UAVs of more than one class."""
         todo = [b for b in dict.fromkeys(bp_lists) if b not in owners]
-        if len(todo) < 2 or M > BOTTLENECK_BATCH_MAX or len(classes) == 1:
+        # The batch's fixed cost grows like 2^M (its subsets of ranges); a few splits are
+        # cheaper one at a time (bottleneck_seq): about 2^(M-3) break even.
+        if len(todo) < max(2, 2 ** (M - 3)) or M > BOTTLENECK_BATCH_MAX or len(classes) == 1:
             return
         # transit_costs of every split at once: each UAV's time to each range start
         # (the same values), gathered for the splits' starts.
