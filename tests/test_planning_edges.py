@@ -177,3 +177,21 @@ def test_a_ugv_starting_inside_an_obstacle_is_refused_with_one_line(tmp_path, ca
                          str(tmp_path / 'out'), '--no-progress']) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'team.ugvs: ugv_2' in err[0], err
+
+
+@pytest.mark.parametrize('method', ['proposed', 'proposed_plus', 'am1', 'am2'])
+def test_every_vehicle_starts_its_plan_where_it_is(curves, method):
+    """Vehicles scattered away from the LKP at the start of a search: every method's plan
+    begins each one at its own start (AM-1 once began its UGVs' arms at the LKP, so they
+    jumped there), and no step is faster than the vehicle."""
+    sc = _scenario(method, 3600.0, 4500.0)
+    starts = {'uav_1': (2500.0, -1800.0), 'uav_2': (-3000.0, 400.0),
+              'ugv_1': (2364.0, 1682.0), 'ugv_2': (-1500.0, -2500.0), 'ugv_3': (600.0, 0.0)}
+    team = dataclasses.replace(
+        sc.team, uavs=tuple(dataclasses.replace(v, start=starts[v.name]) for v in sc.team.uavs),
+        ugvs=tuple(dataclasses.replace(v, start=starts[v.name]) for v in sc.team.ugvs))
+    sc = dataclasses.replace(sc, team=team)
+    plan = plan_team(sc, curves, Terrain.flat(16000, 40), options=FAST.get(method))
+    _check(plan, 3600.0, 4500.0, 5.0)
+    for name, xy in starts.items():
+        assert_allclose(plan.trajectories[name].xy[0], xy, atol=1e-6, err_msg=name)

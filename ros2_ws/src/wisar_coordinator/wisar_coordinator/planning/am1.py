@@ -113,6 +113,7 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
     ugvs = list(s.ugvs)
     n = len(ugvs)
     ev = None
+    origin = dict(starts, **{u.name: u.start for u in ugvs})
 
     def ugv_patterns(r_ext):
         pats = {}
@@ -124,10 +125,12 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
         return pats
 
     def follow(pats, ground):
+        # Every vehicle goes from where it starts to its pattern's first point (a UGV by
+        # the terrain's speeds, round obstacles), then follows the pattern.
         out = {}
         for name, (pts, v) in pats.items():
             tr = timed_path(pts, t_pat, s.t_end, v, terrain=terrain, ground=ground,
-                            start=starts.get(name) if not ground else None)
+                            start=origin[name])
             out[name] = tr
         return out
 
