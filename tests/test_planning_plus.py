@@ -856,3 +856,56 @@ def test_candidate_scoring_of_shared_closers_uses_the_group_centroid(curves):
     assert np.mean(got[late] != ref[late]) < 0.03
     # A UGV per UAV (at its own centroid) confirms more of them than one for the pair.
     assert own.sum() > got.sum()
+
+
+def test_ugvs_alone_early_in_a_search_spiral_out_from_the_lkp(curves):
+    """No UAV, and a search called a minute after the person was lost: the mass is a few
+    tens of metres across and spreading, so UGVs spiralling out from the LKP (AM-1's arms)
+    find more of the model samples than UGVs on curves, and the plan takes them; each UGV
+    still starts where it is (one away from the LKP drives there first), keeps to its speed
+    and the window, and has no curve."""
+    from wisar_coordinator.planning.am1 import ugv_arms
+
+    sc = _scenario(n_uav=0, n_ugv=3, t0=60.0, t1=1860.0)
+    away = (400.0, -300.0)
+    ugvs = tuple(dataclasses.replace(v, start=away) if v.name == 'ugv_3' else v
+                 for v in sc.team.ugvs)
+    sc = dataclasses.replace(sc, team=dataclasses.replace(sc.team, ugvs=ugvs))
+    plan = plan_team(sc, curves, None, options=FAST)
+    assert plan.success, plan.message
+    cands = plan.info['candidates']
+    spiral = [c for c in cands if c['ugv_spiral_m'] is not None]
+    on_curves = [c for c in cands if c['ugv_spiral_m'] is None]
+    assert len(spiral) == 1 and on_curves
+    assert spiral[0]['chosen'] and spiral[0]['score'] > max(c['score'] for c in on_curves)
+    assert plan.ugv_curves_pct == {}
+    r = plan.info['ugv_spiral_m']
+    assert r == pytest.approx(spiral[0]['ugv_spiral_m'], abs=0.06)
+    want = ugv_arms(tuple(curves.lkp), ugvs, r, 60.0, 1860.0, None,
+                    {v.name: v.start for v in ugvs})
+    for v in ugvs:
+        tr = plan.trajectories[v.name]
+        assert tr.t_start == 60.0 and tr.t_end == 1860.0
+        assert_allclose(tr.xy[0], v.start)
+        speed = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
+        assert speed.max() <= v.speed_mps * (1 + 1e-6)
+        ts = np.linspace(60.0, 1860.0, 50)
+        assert_allclose(tr.position_at(ts), want[v.name].position_at(ts), atol=1e-6)
+    # Without the option, curves only: the same candidates less the spiral.
+    plain = plan_team(sc, curves, None, options=dataclasses.replace(FAST, ugv_spiral_extents=()))
+    assert [c['score'] for c in plain.info['candidates']] == [c['score'] for c in on_curves]
+    assert plain.ugv_curves_pct
+    with pytest.raises(ValueError, match='ugv_spiral_extents'):
+        plan_team(sc, curves, None, options=dataclasses.replace(FAST, ugv_spiral_extents=(1.5,)))
+
+
+def test_with_uavs_late_in_a_search_the_curves_beat_the_spirals(curves):
+    """An hour into the search, with UAVs: the UGVs on curves (Stone's allocation of what
+    the UAVs leave) score above the spiral candidates, which are tried and not chosen."""
+    plan = plan_team(_scenario(), curves, None, options=FAST)
+    cands = plan.info['candidates']
+    spiral = [c for c in cands if c['ugv_spiral_m'] is not None]
+    assert spiral and not any(c['chosen'] for c in spiral)
+    assert max(c['score'] for c in cands if c['ugv_spiral_m'] is None) > max(
+        c['score'] for c in spiral)
+    assert plan.ugv_curves_pct

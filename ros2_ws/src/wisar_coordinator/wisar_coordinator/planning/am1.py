@@ -116,25 +116,10 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
     origin = dict(starts, **{u.name: u.start for u in ugvs})
 
     def ugv_patterns(r_ext):
-        pats = {}
-        for k, u in enumerate(ugvs):
-            S = max(math.pi * r_ext ** 2 / max(u.speed_mps * D, 1e-9), 2.0 * u.radius_m * n)
-            pts = spiral_points(lkp, 0.0, r_ext, S, theta0=2 * math.pi * k / max(n, 1),
-                                max_ds_m=max(terrain.resolution_m if terrain else 20.0, 20.0))
-            pats[u.name] = (pts, u.speed_mps)
-        return pats
+        return ugv_arms(lkp, ugvs, r_ext, t_pat, s.t_end, terrain, origin)
 
-    def follow(pats, ground):
-        # Every vehicle goes from where it starts to its pattern's first point (a UGV by
-        # the terrain's speeds, round obstacles), then follows the pattern.
-        out = {}
-        for name, (pts, v) in pats.items():
-            tr = timed_path(pts, t_pat, s.t_end, v, terrain=terrain, ground=ground,
-                            start=origin[name])
-            out[name] = tr
-        return out
-
-    uav_full = follow(uav_pattern, False)
+    uav_full = {name: timed_path(pts, t_pat, s.t_end, v, terrain=terrain, start=starts[name])
+                for name, (pts, v) in uav_pattern.items()}
     if n:
         if o.ugv_extent_m is not None:
             r_ext = float(o.ugv_extent_m)
@@ -147,15 +132,14 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             base = (k_uav >= 0).any(axis=1) if uav_names else np.zeros(ev.n, bool)
             scores = []
             for frac in o.ugv_extent_fractions:
-                pats = ugv_patterns(frac * r_edge)
-                trs = follow(pats, True)
+                trs = ugv_patterns(frac * r_edge)
                 names = list(trs)
                 k = ev.detections([fit_window(trs[nm], s.t0, s.t_end) for nm in names],
                                   [u.radius_m for u in ugvs], np.zeros(len(names), bool))
                 scores.append((float((base | (k >= 0).any(axis=1)).mean()), -frac, frac))
             r_ext = max(scores)[2] * r_edge
             info['ugv_extent_scores'] = [(f, p) for p, _, f in scores]
-        ugv_full = follow(ugv_patterns(r_ext), True)
+        ugv_full = ugv_patterns(r_ext)
         info['ugv_extent_m'] = r_ext
     else:
         ugv_full = {}
@@ -167,6 +151,42 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             tr = _rejoin(tr, pos, s.t0, s.t_end, name in ugv_full, terrain)
         trajectories[name] = fit_window(tr, s.t0, s.t_end)
     return TeamPlan('am1', s.t0, s.t_end, trajectories, {}, {}, True, 'ok', info)
+
+
+def ugv_arms(lkp, ugvs, r_ext: float, t_from: float, t_end: float, terrain, starts) -> dict:
+    """AM-1's UGV pattern: ``n = len(ugvs)`` interleaved spirals from ``lkp`` out to
+    ``r_ext`` (arm ``k`` rotated by ``2 pi k / n``; turns ``S`` apart, ``S`` the spacing at
+    which a UGV's arm ends at ``r_ext`` at ``t_end``, and no less than ``2 r n``), each UGV
+    (``name``, ``speed_mps``, ``radius_m``) first going from ``starts[name]`` to the LKP, by
+    the terrain's speeds and round obstacles, then along its arm from ``t_from``.  Returns
+    name -> trajectory."""
+    n = len(ugvs)
+    D = t_end - t_from
+    out = {}
+    for k, u in enumerate(ugvs):
+        S = max(math.pi * r_ext ** 2 / max(u.speed_mps * D, 1e-9), 2.0 * u.radius_m * n)
+        pts = spiral_points(lkp, 0.0, r_ext, S, theta0=2 * math.pi * k / max(n, 1),
+                            max_ds_m=max(terrain.resolution_m if terrain else 20.0, 20.0))
+        start = np.asarray(starts[u.name], float)
+        if np.hypot(*(start - pts[0])) <= 1e-6:
+            out[u.name] = timed_path(pts, t_from, t_end, u.speed_mps, terrain=terrain,
+                                     ground=True, start=start)
+            continue
+        # The drive to the arm is timed on its own (a leg kilometres long would otherwise
+        # set how finely every short leg of the arm is sampled for the terrain).
+        there = timed_path(pts[:1], t_from, t_end, u.speed_mps, terrain=terrain, ground=True,
+                           start=start, repeat=False)
+        if there.t.size < 2:  # the LKP cannot be reached: the UGV waits where it is
+            out[u.name] = Trajectory(np.array([t_from, t_end]), np.stack([start, start]))
+            continue
+        if there.t[-1] >= t_end or np.hypot(*(there.xy[-1] - pts[0])) > 1e-6:
+            out[u.name] = there  # the window ends on the way
+            continue
+        arm = timed_path(pts, float(there.t[-1]), t_end, u.speed_mps, terrain=terrain,
+                         ground=True)
+        out[u.name] = Trajectory(np.concatenate([there.t, arm.t[1:]]),
+                                 np.concatenate([there.xy, arm.xy[1:]]))
+    return out
 
 
 def _rejoin(tr: Trajectory, pos, t0, t_end, ground, terrain) -> Trajectory:

@@ -85,7 +85,9 @@ class PlusOptions(TeamPlanOptions):
     stays visible from the air until a UGV can be there (:meth:`PlanScorer.confirmable`);
     ``unfound_only``: a re-plan scores only the model samples that the plan it replaces did
     not sweep before the re-plan (after a clue: since the clue's time), the posterior given
-    that the person has not been found."""
+    that the person has not been found; ``ugv_spiral_extents``: extents, as fractions of the
+    100 % curve's farthest point at the end, of the UGV spirals (AM-1's arms) tried instead
+    of curves (empty: none)."""
 
     samples: int = 1000
     lane_length_m: float = 1500.0
@@ -100,6 +102,7 @@ class PlusOptions(TeamPlanOptions):
     passes: tuple = (1, 2)
     hidden_breaks_track: bool = True
     unfound_only: bool = True
+    ugv_spiral_extents: tuple = (0.15, 0.25, 0.35, 0.5, 0.65, 0.8, 1.0)
 
     def validate(self):
         def bad(key, problem):
@@ -115,6 +118,11 @@ class PlusOptions(TeamPlanOptions):
                                    f'{self.band_starts_pct!r}')
         if self.dtheta_rad > math.pi / 4:
             bad('dtheta_rad', f'must be at most pi/4, got {self.dtheta_rad!r}')
+        if not (isinstance(self.ugv_spiral_extents, (tuple, list)) and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and 0.0 < x <= 1.0
+                for x in self.ugv_spiral_extents)):
+            bad('ugv_spiral_extents', f'must list fractions in (0, 1], got '
+                                      f'{self.ugv_spiral_extents!r}')
         if not (isinstance(self.passes, (tuple, list)) and self.passes and all(
                 isinstance(x, int) and not isinstance(x, bool) and 1 <= x <= 10
                 for x in self.passes)):
@@ -1221,11 +1229,13 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         rides = [rides_u[c] for c in col]
         ref = np.asarray(ref)
     wsum = float(scorer.w.sum())
-    for ci, c in enumerate(cands):
-        if lanes:
-            cols = np.flatnonzero(ref == ci)
-            c['found'] = scorer.team_found(c['uav_t'], gt[:, cols], [rides[j] for j in cols],
-                                           [lanes[j][0].speed_mps for j in cols])
+
+    def finish(c, g, trs, speeds):
+        """The team's finds ``found``, ``score`` and the UAVs' confirmed share ``uav_found``
+        of candidate ``c`` with the UGVs' trajectories ``trs`` (their first contacts ``g``,
+        samples x UGVs, and speeds)."""
+        if trs:
+            c['found'] = scorer.team_found(c['uav_t'], g, trs, speeds)
             if c['sims'] and o.closing_s:
                 # The closers the final plan may add (_closers): a UAV's late find counts
                 # when a UGV at the UAV's centroid (or its group's) would confirm it.
@@ -1236,9 +1246,45 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         else:
             c['found'] = c['uav_t'] <= t_end
         c['score'] = float(np.sum(scorer.w * c['found']) / wsum)
-        first = c['uav_t'] < (gt[:, np.flatnonzero(ref == ci)].min(axis=1) if lanes
-                              else np.inf)
+        first = c['uav_t'] < (g.min(axis=1) if trs else np.inf)
         c['uav_found'] = float(np.sum(scorer.w * (c['found'] & first)) / wsum)
+        return c
+
+    for ci, c in enumerate(cands):
+        if lanes:
+            cols = np.flatnonzero(ref == ci)
+            finish(c, gt[:, cols], [rides[j] for j in cols],
+                   [lanes[j][0].speed_mps for j in cols])
+        else:
+            finish(c, None, [], [])
+    if ugvs and o.ugv_spiral_extents:
+        # The UGVs on spirals out from the LKP instead (AM-1's interleaved arms, each UGV
+        # driving there first): early in a search, or without UAVs, the mass is near the
+        # LKP and spreading, and a spiral sweeps new ground all along.  The extent is chosen
+        # with the best candidate's UAVs, from the smallest up until two in a row score
+        # below the best so far (the score rises, then falls, with the extent), and the
+        # spirals of that extent are then tried with every band.
+        from .am1 import ugv_arms
+
+        th = np.linspace(0.0, TWO_PI, 181)[:-1]
+        r_edge = float(np.max(curves.radius(th, t_end, 100.0)))
+        speeds = [u.speed_mps for u in ugvs]
+        top0 = max(cands, key=lambda c: (c['score'], -(c['a'] or 0.0)))
+        tried, worse = [], 0
+        for frac in sorted(float(f) for f in o.ugv_spiral_extents):
+            arms = ugv_arms(tuple(ops.lkp), ugvs, frac * r_edge, t0, t_end, terrain,
+                            {u.name: u.start for u in ugvs})
+            trs = [fit_window(arms[u.name], t0, t_end) for u in ugvs]
+            g = scorer.ugv_times(trs, [u.radius_m for u in ugvs])
+            sc = finish(dict(top0), g, trs, speeds)['score']
+            worse = worse + 1 if tried and sc < max(x[0] for x in tried) else 0
+            tried.append((sc, -frac, frac * r_edge, trs, g))
+            if worse >= 2:
+                break
+        _, _, r_spiral, trs, g = max(tried, key=lambda x: (x[0], x[1]))
+        info['ugv_spiral_scores'] = [(round(-f, 3), round(sc, 4)) for sc, f, *_ in tried]
+        cands += [finish(dict(c, ugv=((), ()), spiral=(r_spiral, trs)), g, trs, speeds)
+                  for c in cands if c['n_near'] == 0]
     # The best team score; among the candidates within one paired standard error of it
     # (sqrt(discordant samples) / N: the scores share their samples), the one whose UAVs
     # find (and UGVs confirm) the most: the UGVs' own share was scored on sketched rides.
@@ -1253,7 +1299,9 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                            'uav_score': round(c['uav_score'], 4),
                            'discordant': int(np.sum(top['found'] != c['found'])),
                            'chosen': c is best,
-                           'ugv_curves_pct': c['ugv'][0]} for c in cands]
+                           'ugv_curves_pct': c['ugv'][0],
+                           'ugv_spiral_m': (round(c['spiral'][0], 1) if c.get('spiral')
+                                            else None)} for c in cands]
     info['timings_s']['ugv_allocation'] = time.perf_counter() - t2
 
     # ---- the final plan: the chosen sweeps; the UGVs' rides by the UGV planner
@@ -1264,9 +1312,14 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         trajectories[name] = Trajectory([t0, t_end], [s.positions[name]] * 2)
     for name, sim in best['sims'].items():
         trajectories[name] = fit_window(sim.trajectory, t0, t_end)
-    if ugvs:
+    grids = None if (terrain is None or terrain.is_flat) else ApproachGrids(terrain)
+    if ugvs and best.get('spiral'):
+        info['ugv_spiral_m'] = best['spiral'][0]
+        info['ugv_curves'] = {'curves_pct': [], 'per_curve': []}
+        for u, tr in zip(ugvs, best['spiral'][1]):
+            trajectories[u.name] = tr
+    elif ugvs:
         pcts, counts = best['ugv']
-        grids = None if (terrain is None or terrain.is_flat) else ApproachGrids(terrain)
         slots, _ = assign_slots(curves, terrain, ugvs, t0, pcts, counts, grids=grids)
         probs = [(u.start, t0, UgvCurveOptions(speed_mps=u.speed_mps, radius_m=u.radius_m,
                                                curve_pct=slots[u.name][0], t_end_s=t_end,
@@ -1280,11 +1333,11 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
                 failed.append(u.name)
                 info['messages'][u.name] = r.message
         info['ugv_curves'] = {'curves_pct': list(pcts), 'per_curve': list(counts)}
-        if best['sims'] and ok:
-            trajectories, info['closers'] = _closers(
-                scorer, terrain, grids, trajectories, {n: spd[n] for n in best['sims']},
-                {n: rad[n] for n in best['sims']}, vt_max, ugvs, t_end, o,
-                centre=ops_for(curves).lkp)
+    if ugvs and best['sims'] and ok:
+        trajectories, info['closers'] = _closers(
+            scorer, terrain, grids, trajectories, {n: spd[n] for n in best['sims']},
+            {n: rad[n] for n in best['sims']}, vt_max, ugvs, t_end, o,
+            centre=ops_for(curves).lkp)
     info['timings_s']['final'] = time.perf_counter() - t3
     info['timings_s']['total'] = time.perf_counter() - clock
     if best['a'] is not None:

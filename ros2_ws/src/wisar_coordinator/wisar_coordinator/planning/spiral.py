@@ -73,13 +73,20 @@ def timed_path(points, t0: float, t_end: float, speed_mps: float, *, terrain=Non
             free = np.ones(a.shape[0], bool)
         i = 0
         n = a.shape[0]
+        ok = free & np.isfinite(dt)
         while i < n and t < t_end:
-            if free[i] and np.isfinite(dt[i]):
-                if dt[i] > 1e-9:
-                    t += float(dt[i])
-                    ts.append(t)
-                    xs.append(b[i])
-                i += 1
+            if ok[i]:
+                # A run of free legs at once: each leg taken while the time before it is
+                # short of t_end, its time added to the clock in turn (the same sums in the
+                # same order as leg by leg); zero-length legs add nothing.
+                j = n if ok[i:].all() else i + int(np.argmin(ok[i:]))
+                move = dt[i:j] > 1e-9
+                clock = np.cumsum(np.concatenate([[t], dt[i:j][move]]))
+                k = int(np.count_nonzero(clock[:-1] < t_end))
+                ts.extend(clock[1:k + 1])
+                xs.extend(b[i:j][move][:k])
+                t = float(clock[k])
+                i = j
                 continue
             # Blocked: grid path to the next point that is free and whose leg is free.
             j = i
