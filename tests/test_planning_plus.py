@@ -891,6 +891,18 @@ def test_ugvs_alone_early_in_a_search_spiral_out_from_the_lkp(curves):
         assert speed.max() <= v.speed_mps * (1 + 1e-6)
         ts = np.linspace(60.0, 1860.0, 50)
         assert_allclose(tr.position_at(ts), want[v.name].position_at(ts), atol=1e-6)
+    # Round an obstacle on their way out (a wall 200 m east of the LKP): no step through it.
+    base = Terrain.flat(16000, 20)
+    xs, ys = base.cell_centres()
+    obs = (np.abs(xs[None, :] - 200.0) < 30) & (np.abs(ys[:, None]) < 150)
+    ter = Terrain(base.origin_xy, 20, np.zeros(obs.shape), np.zeros(obs.shape, bool), obs)
+    walled = plan_team(sc, curves, ter, options=FAST)
+    assert walled.success and walled.info.get('ugv_spiral_m')
+    for v in ugvs:
+        tr = walled.trajectories[v.name]
+        assert ter.traversable(tr.resample(1.0).xy).all(), v.name
+        speed = np.hypot(*np.diff(tr.xy, axis=0).T) / np.diff(tr.t)
+        assert speed.max() <= v.speed_mps * (1 + 1e-6)
     # Without the option, curves only: the same candidates less the spiral.
     plain = plan_team(sc, curves, None, options=dataclasses.replace(FAST, ugv_spiral_extents=()))
     assert [c['score'] for c in plain.info['candidates']] == [c['score'] for c in on_curves]
