@@ -77,8 +77,7 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
     t_pat = float(scenario.start_s) if s.replan and s.t0 >= scenario.start_s else s.t0
     D = s.t_end - t_pat
     lkp = tuple(curves.lkp)
-    th = np.linspace(0, 2 * math.pi, 181)[:-1]
-    r_edge = float(np.max(curves.radius(th, s.t_end, 100.0)))
+    r_edge = outer_edge_m(curves, s.t_end)
     info = {'r_edge_m': r_edge}
     trajectories = {}
 
@@ -151,6 +150,13 @@ def plan_am1(scenario, curves, terrain, *, t_start_s=None, positions=None, vehic
             tr = _rejoin(tr, pos, s.t0, s.t_end, name in ugv_full, terrain)
         trajectories[name] = fit_window(tr, s.t0, s.t_end)
     return TeamPlan('am1', s.t0, s.t_end, trajectories, {}, {}, True, 'ok', info)
+
+
+def outer_edge_m(curves, t_s: float) -> float:
+    """The search area's outer radius at ``t_s``: the farthest point of the 100 % curve
+    (180 bearings)."""
+    th = np.linspace(0, 2 * math.pi, 181)[:-1]
+    return float(np.max(curves.radius(th, t_s, 100.0)))
 
 
 def ugv_arms(lkp, ugvs, r_ext: float, t_from: float, t_end: float, terrain, starts) -> dict:

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,14 +157,15 @@ def bottleneck_columns(costs) -> np.ndarray:
                            for i in range(0, B, chunk)]) if B else np.zeros((0, n), np.intp)
 
 
-def _subset_steps(n: int) -> list:
+@functools.lru_cache(maxsize=None)
+def _subset_steps(n: int) -> tuple:
     """``(subset, row, [(column, subset without it), ...])`` for every non-empty subset of
     ``n`` columns, smaller subsets first: the row is the subset's size less one."""
     out = []
     for mask in range(1, 1 << n):
         js = [j for j in range(n) if mask >> j & 1]
-        out.append((mask, len(js) - 1, [(j, mask ^ (1 << j)) for j in js]))
-    return out
+        out.append((mask, len(js) - 1, tuple((j, mask ^ (1 << j)) for j in js)))
+    return tuple(out)
 
 
 def _bottleneck_dp(c, steps) -> np.ndarray:

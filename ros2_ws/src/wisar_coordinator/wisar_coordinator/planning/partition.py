@@ -277,9 +277,13 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
     seqs = sorted(set(itertools.permutations(label))) if by_detections else [None]
     owners: dict = {}  # bps -> UAV index of each range (bottleneck rule)
 
-    def transit_costs(bps):
-        return np.array([[sw._transit(label[i], bps[m])[0] - t_start_s for m in range(M)]
+    def transit_to(starts):
+        """Each UAV's time (s, from ``t_start_s``) to each range start: (UAVs, starts)."""
+        return np.array([[sw._transit(label[i], a)[0] - t_start_s for a in starts]
                          for i in range(M)])
+
+    def transit_costs(bps):
+        return transit_to(bps[:M])
 
     def owner_of(ranges):
         """The UAV of each range, from ``(UAV, range)`` pairs (UAV 0 for a range with none)."""
@@ -307,8 +311,7 @@ def optimise_partition(curves, uavs, t_start_s: float, t_end_s: float, evalset, 
         # (the same values), gathered for the splits' starts.
         starts = sorted({b[m] for b in todo for m in range(M)})
         at = {a: k for k, a in enumerate(starts)}
-        V = np.array([[sw._transit(label[i], a)[0] - t_start_s for a in starts]
-                      for i in range(M)])
+        V = transit_to(starts)
         idx = np.array([[at[b[m]] for m in range(M)] for b in todo])  # (splits, ranges)
         cols = bottleneck_columns(V[:, idx].transpose(1, 0, 2))
         for b, col in zip(todo, cols):

@@ -64,6 +64,7 @@ import numpy as np
 
 from wisar_msgs_py.types import Trajectory
 
+from .am1 import outer_edge_m, ugv_arms
 from .curveops import TWO_PI, ops_for
 from .evaluate import (EvalSet, ModelSamples, carried_history, carried_samples,
                        swept_since, sweeps_from)
@@ -1264,10 +1265,7 @@ def plan_plus(scenario, curves, terrain, *, t_start_s=None, positions=None, vehi
         # with the best candidate's UAVs, from the smallest up until two in a row score
         # below the best so far (the score rises, then falls, with the extent), and the
         # spirals of that extent are then tried with every band.
-        from .am1 import ugv_arms
-
-        th = np.linspace(0.0, TWO_PI, 181)[:-1]
-        r_edge = float(np.max(curves.radius(th, t_end, 100.0)))
+        r_edge = outer_edge_m(curves, t_end)
         speeds = [u.speed_mps for u in ugvs]
         top0 = max(cands, key=lambda c: (c['score'], -(c['a'] or 0.0)))
         tried, worse = [], 0
